@@ -7,11 +7,18 @@ same algorithm, uploads the new route (the vehicle swaps it in atomically and st
 it at item 1) and carries on. It ends when the last goal is reached, when no route is
 left (NoRouteError), or when the vehicle stops answering (LinkLostError).
 
-It beats a ground station's HEARTBEAT at 1 Hz. Three seconds without the vehicle's is
-reported as a lost link, and the run waits for it (up to `link_timeout_s`); when the
-vehicle is heard again, the mission it holds is verified (re-planned from where the
-rover is and re-uploaded if it changed) and AUTO resumed, since a GCS failsafe may
-have put the rover in HOLD meanwhile.
+Every message from the vehicle is observed as it arrives, through pymavlink's message
+hooks, whoever is waiting for what: a lidar report, a waypoint reached or a collision
+that comes in during an upload or a command's wait is not lost to it. Observing only
+updates state and raises flags; acting on them (replan, recover) happens between
+messages in `act()`, never inside another transfer.
+
+It beats a ground station's HEARTBEAT at 1 Hz, also while an upload or a command
+waits (pymavlink's idle hooks). Three seconds without the vehicle's is reported as a
+lost link, and the run waits for it (up to `link_timeout_s`); an upload cut short by
+the loss is not an error. When the vehicle is heard again, the mission it holds is
+verified (re-planned from where the rover is and re-uploaded if it is not the one
+meant) and AUTO resumed, since a GCS failsafe may have put the rover in HOLD meanwhile.
 """
 
 from __future__ import annotations
@@ -27,7 +34,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.errors import LinkLostError, MissionTransferError, RoverPlannerError
+from rover_planner.errors import LinkError, LinkLostError, MissionTransferError, RoverPlannerError
 from rover_planner.geo import GeoPoint, cells_to_geo, geo_to_enu
 from rover_planner.grid import GridMap, inflate
 from rover_planner.mission import Mission, PlannerSettings
@@ -40,8 +47,9 @@ from rover_planner.vehicle_commands import ROVER_MODES, Vehicle, arm, command, s
 
 # Range in whole cm, position in 1e-7 deg, the pose carried forward between reports: a few cm.
 SENSING_TOLERANCE_M = 0.05
-STALE_POSE_S = 1.0  # a lidar report is placed from a pose at most this old (10 Hz telemetry asked)
+STALE_POSE_S = 0.25  # a lidar report is placed from a pose at most this old: 10 Hz asked, one lost at most
 LINK_LOST_S = 3.0  # heartbeats come at 1 Hz: three missed in a row is a lost link
+GCS_HEARTBEAT_S = 1.0
 
 
 @dataclass
@@ -82,6 +90,7 @@ class MissionRun:
         self.link_lost = False
         self.items: list[Any] = []  # the mission as last uploaded
         self.armed = False  # as the vehicle's HEARTBEAT says
+        self.mode: int | None = None  # the vehicle's custom mode, as its HEARTBEAT says
         self.boot_offset_s = 0.0  # vehicle time before its last reboot, so that travel time adds up
         self.timeout_s = timeout_s
         self.alive = alive
@@ -102,6 +111,15 @@ class MissionRun:
         self.current = 0
         self.route: _Route | None = None
         self.last_heartbeat = time.monotonic()
+        self.last_beat = 0.0  # when we last sent our own
+        self.pose_seen = (0.0, 0.0)  # wall time of the last position, of the last attitude
+        # Flags raised while observing, acted on by act():
+        self.blocked = False  # the route crosses a newly seen obstacle
+        self.collided = False
+        self.recover_why: str | None = None  # "link back" or "vehicle rebooted"
+        if conn is not None:
+            conn.message_hooks.append(lambda _conn, msg: self._on_message(msg))
+            conn.idle_hooks.append(lambda _conn: self._keep_link(time.monotonic()))
 
     # --- planning ----------------------------------------------------------------------
 
@@ -142,8 +160,8 @@ class MissionRun:
         points = cells_to_geo(self.mission.origin, cells[marks[1:]], self.res)
         items = mission_items(home_point(self.mission), [GeoPoint(p.lat, p.lon, 0.0) for p in points],
                               self.vehicle.ardupilot)
+        self.items = items  # what the vehicle should hold: if the upload is cut short, recovery sees it does not
         report = self.client.upload(items)
-        self.items = items
         self.log.event("upload", "info", f"uploaded {report.items} items ({report.retries} retries) in "
                        f"{report.seconds:.2f} s", items=report.items, retries=report.retries, seconds=report.seconds,
                        bytes=report.bytes)
@@ -189,53 +207,86 @@ class MissionRun:
         """Follow the rover, replanning as it goes, until the last goal (True) or `timeout_s` wall seconds
         (False); beats the GCS heartbeat and watches the vehicle's."""
         wall0 = time.monotonic()
-        last_show = last_beat = 0.0
+        last_show = 0.0
         while not self.done:
             now = time.monotonic()
             if now - wall0 > timeout_s:
                 return False
             if not self.alive():
                 raise LinkLostError("the simulator exited")
-            self._watch_link(now)
-            if now - last_beat >= 1.0:  # a ground station's heartbeat, 1 Hz: the vehicle's GCS failsafe counts on it
-                last_beat = now
-                self._heartbeat()
-            msg = self.conn.recv_match(blocking=True, timeout=0.1)
-            if msg is not None:
-                self.handle(msg)
+            if now - self.last_heartbeat > self.link_timeout_s:
+                raise LinkLostError(f"no heartbeat from vehicle {self.vehicle.sysid} for {self.link_timeout_s:g} s")
+            self.conn.recv_match(blocking=True, timeout=0.1)  # what arrives is observed by the message hook
+            self.act()
             if now - last_show > 0.5:
                 last_show = now
                 self.show(self._status())
         return True
 
-    def handle(self, msg: Any) -> None:
-        """Take one message from the vehicle into account (others are ignored)."""
+    def _on_message(self, msg: Any) -> None:
+        if msg.get_type() != "BAD_DATA":
+            self.observe(msg)
+        self._keep_link(time.monotonic())
+
+    def observe(self, msg: Any) -> None:
+        """Take one message from the vehicle into account (others are ignored): state and flags only,
+        no I/O, since it runs inside whatever transfer is receiving."""
         if msg.get_srcSystem() != self.vehicle.sysid:
             return
         kind = msg.get_type()
         if kind == "HEARTBEAT":
             self.last_heartbeat = time.monotonic()
             self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            self.mode = msg.custom_mode
             if self.link_lost:
                 self.link_lost = False
-                self._recover("link back")
+                self.recover_why = "link back"
         elif kind == "GLOBAL_POSITION_INT":
             self._position(msg)
         elif kind == "ATTITUDE":
             self.heading = math.degrees(msg.yaw) % 360.0
             self.yaw_rate = math.degrees(msg.yawspeed)
             self.heading_t = msg.time_boot_ms / 1000.0
-        elif kind == "OBSTACLE_DISTANCE" and self.position is not None:
+            self.pose_seen = (self.pose_seen[0], time.monotonic())
+        elif kind == "OBSTACLE_DISTANCE" and min(self.pose_seen) > 0.0:  # placed only from a pose heard
             self._obstacles(msg)
         elif kind == "MISSION_CURRENT":
             self.current = msg.seq
+            self._passed(msg)
         elif kind == "MISSION_ITEM_REACHED":
             self._reached(msg.seq)
+        elif kind == "STATUSTEXT" and msg.text.startswith("Mission complete"):
+            self.mode = ROVER_MODES["HOLD"]  # as ArduPilot Rover does at the end of a mission
         elif kind == "STATUSTEXT" and msg.text.startswith("collision at") and not self.done:
             self.summary.collisions += 1
             self.log.event("collision", "error", msg.text)
             self._bumped()
-            self._replan(resume=True)
+            self.collided = True
+
+    def act(self) -> None:
+        """Do what the messages observed call for: recover once the vehicle is back (or has rebooted),
+        replan after a collision or when the route crosses a new obstacle. A transfer cut short by a lost
+        link is retried when the link is back."""
+        if self.link_lost:
+            return
+        if self.done:
+            self.blocked = self.collided = False
+            self.recover_why = None
+            return
+        try:
+            if self.recover_why is not None:
+                why, self.recover_why = self.recover_why, None
+                self.blocked = self.collided = False  # recovery plans afresh if the mission must change
+                self._recover(why)
+            elif self.collided or self.blocked:
+                resume = self.collided
+                self.blocked = self.collided = False
+                self._replan(resume)
+        except LinkError:
+            if not (self.link_lost or self.recover_why):
+                raise
+            self.log.event("link_lost", "warning", "a transfer was cut short by the lost link; retried when it is back")
+            self.recover_why = self.recover_why or "link back"
 
     def _bumped(self) -> None:
         """A collision is an obstacle report too: what the rover ran into lies just ahead of its footprint,
@@ -257,17 +308,15 @@ class MissionRun:
 
     # --- the link --------------------------------------------------------------------------
 
-    def _heartbeat(self) -> None:
-        with contextlib.suppress(OSError):
-            self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                                         mavlink.MAV_STATE_ACTIVE)
-
-    def _watch_link(self, now: float) -> None:
-        """Report the vehicle's silence after LINK_LOST_S; give up after `link_timeout_s`."""
-        silent = now - self.last_heartbeat
-        if silent > self.link_timeout_s:
-            raise LinkLostError(f"no heartbeat from vehicle {self.vehicle.sysid} for {self.link_timeout_s:g} s")
-        if silent > LINK_LOST_S and not self.link_lost:
+    def _keep_link(self, now: float) -> None:
+        """Beat our HEARTBEAT at 1 Hz (the vehicle's GCS failsafe counts on it) and report the vehicle's
+        silence after LINK_LOST_S: from the hooks, so that both go on during every blocking wait."""
+        if now - self.last_beat >= GCS_HEARTBEAT_S:
+            self.last_beat = now
+            with contextlib.suppress(OSError):
+                self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                             mavlink.MAV_STATE_ACTIVE)
+        if now - self.last_heartbeat > LINK_LOST_S and not self.link_lost:
             self.link_lost = True
             text = f"link lost: no heartbeat from vehicle {self.vehicle.sysid} for {LINK_LOST_S:g} s; waiting"
             self.log.event("link_lost", "warning", text)
@@ -304,21 +353,12 @@ class MissionRun:
 
     def _fresh_position(self, timeout_s: float = 2.0) -> None:
         """Wait (briefly) for the vehicle's position and attitude as they are now, to plan from there."""
-        deadline = time.monotonic() + timeout_s
-        wanted = {"GLOBAL_POSITION_INT", "ATTITUDE"}
-        while wanted and time.monotonic() < deadline:
-            msg = self.conn.recv_match(type=[*wanted, "HEARTBEAT"], blocking=True,
-                                       timeout=deadline - time.monotonic())
-            if msg is None or msg.get_srcSystem() != self.vehicle.sysid:
-                continue
-            kind = msg.get_type()
-            wanted.discard(kind)
-            if kind == "GLOBAL_POSITION_INT":
-                self._position(msg, recovering=True)
-            else:
-                self.handle(msg)
+        since = time.monotonic()
+        deadline = since + timeout_s
+        while min(self.pose_seen) < since and time.monotonic() < deadline:
+            self.conn.recv_match(blocking=True, timeout=max(deadline - time.monotonic(), 0.0))
 
-    def _position(self, msg: Any, recovering: bool = False) -> None:
+    def _position(self, msg: Any) -> None:
         e, n, _ = geo_to_enu(self.mission.origin, GeoPoint(msg.lat / 1e7, msg.lon / 1e7, self.mission.origin.alt))
         rebooted = self.started_s is not None and self.boot_offset_s + msg.time_boot_ms / 1000.0 < self.sim_time_s - 1.0
         if rebooted:  # its clock went back: the vehicle restarted (and lost its mission, maybe its arming)
@@ -327,14 +367,15 @@ class MissionRun:
         elif self.position is not None:
             self.summary.distance_m += math.hypot(e - self.position[0], n - self.position[1])
         self.position = (e, n)
+        self.pose_seen = (time.monotonic(), self.pose_seen[1])
         self.log.position(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0, e, n, self.heading or 0.0)
         self.velocity = (msg.vy / 100.0, msg.vx / 100.0)
         self.position_t = msg.time_boot_ms / 1000.0
         self.sim_time_s = self.boot_offset_s + msg.time_boot_ms / 1000.0
         if self.started_s is None:
             self.started_s = self.sim_time_s
-        if rebooted and not recovering:
-            self._recover("vehicle rebooted")
+        if rebooted:
+            self.recover_why = "vehicle rebooted"
 
     def _obstacles(self, msg: Any) -> None:
         assert self.position is not None
@@ -362,7 +403,7 @@ class MissionRun:
         self.log.grid(self.known)
         self._inflate_around(new)
         if not self.done and self._route_blocked():
-            self._replan(resume=False)
+            self.blocked = True
 
     def _inflate_around(self, cells: np.ndarray) -> None:
         """Update the inflated grid only in a window around new obstacle cells: inflation reaches
@@ -382,11 +423,28 @@ class MissionRun:
         return bool(self.inflated[rest[:, 1], rest[:, 0]][1:].any())
 
     def _replan(self, resume: bool) -> None:
+        """Replan and upload; AUTO again after a collision (the vehicle holds), or if the old route ran out
+        while the new one was on its way (the vehicle ended its mission in HOLD)."""
         self.summary.replans += 1
         self.plan_and_upload()
         self.client.set_current(1)
-        if resume:
+        if resume or self.mode != ROVER_MODES["AUTO"]:
             set_mode(self.conn, self.vehicle, "AUTO")
+            self.mode = ROVER_MODES["AUTO"]
+
+    def _passed(self, msg: Any) -> None:
+        """A lost MISSION_ITEM_REACHED must not lose a goal: the vehicle's MISSION_CURRENT past a goal's
+        item (or its mission complete), with the rover within WP_RADIUS of it, counts as reaching it."""
+        if self.route is None or not self.goals or getattr(msg, "total", 0) != len(self.route.marks) - 1:
+            return  # another mission's progress (or a vehicle that does not say)
+        complete = getattr(msg, "mission_state", 0) == mavlink.MISSION_STATE_COMPLETE
+        last = len(self.route.marks) - 1 if complete else msg.seq - 1
+        radius = self.mission.vehicle.wp_radius_m or self.res / 2
+        for seq in range(1, last + 1):
+            cell = self.route.cells[self.route.marks[seq]]
+            if self.goals and tuple(int(v) for v in cell) == self.goals[0] and self.position is not None and \
+                    math.dist(((cell + 0.5) * self.res).tolist(), self.position) <= radius + self.res:
+                self._reached(seq)
 
     def _reached(self, seq: int) -> None:
         if self.route is None or not 1 <= seq < len(self.route.marks):

@@ -18,10 +18,9 @@ import time
 from dataclasses import replace
 from typing import Any
 
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.errors import RoverPlannerError, VehicleError
+from rover_planner.errors import RoverPlannerError
 from rover_planner.geo import GeoPoint, geo_to_enu
 from rover_planner.mission import Mission
 from rover_planner.mission_runner import MissionRun, known_grid
@@ -46,15 +45,10 @@ class PlannerService:
         self.allowed_gcs = allowed_gcs  # None: every ground station may command the vehicle through us
         self.ignored: dict[int, int] = {}
         log = log or RunLog(None, mission)
-        self.vehicle_conn = connect(vehicle_url, sysid, SERVICE_COMPID)  # (MAVLink 2 for the GCS links too)
+        self.vehicle_conn = connect(vehicle_url, sysid, SERVICE_COMPID, option="--vehicle")  # MAVLink 2 for all links
         if signing_key is not None:
             sign_connection(self.vehicle_conn, signing_key)
-        self.gcs = []
-        try:
-            for url in gcs_urls:
-                self.gcs.append(mavutil.mavlink_connection(url, source_system=sysid, dialect="ardupilotmega"))
-        except (OSError, ValueError) as e:
-            raise VehicleError(f"--gcs {url}: {getattr(e, 'strerror', None) or e}") from None
+        self.gcs = [connect(url, sysid, SERVICE_COMPID, option="--gcs") for url in gcs_urls]
         if signing_key is not None and sign_gcs:  # the GCS links signed too: unsigned commands are dropped
             for g in self.gcs:
                 sign_connection(g, signing_key)
@@ -99,11 +93,9 @@ class PlannerService:
         """Route and plan until `stop()`."""
         while not self.stopped:
             busy = False
-            msg = self.vehicle_conn.recv_msg()
-            while msg is not None:
+            while self.vehicle_conn.recv_msg() is not None:  # each is observed by the follower's message hook
                 busy = True
-                self.follower.handle(msg)
-                msg = self.vehicle_conn.recv_msg()
+            self.follower.act()
             for g in self.gcs:
                 msg = g.recv_msg()
                 while msg is not None:

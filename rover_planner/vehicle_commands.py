@@ -11,7 +11,9 @@ Example:
 
 from __future__ import annotations
 
+import contextlib
 import os
+import stat
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -48,14 +50,37 @@ class Vehicle:
         return self.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
 
 
-def connect(url: str, gcs_sysid: int = 255, compid: int = mavlink.MAV_COMP_ID_MISSIONPLANNER) -> Any:
+LINK_SCHEMES = ("udpin:", "udpout:", "udp:", "udpbcast:", "tcp:", "tcpin:")
+
+
+def check_link_url(url: str, option: str = "--connect") -> None:
+    """Refuse what is not a live link: given a file, pymavlink would read it as a log, or run it.
+
+    >>> check_link_url("udpin:0.0.0.0:14550")
+    >>> check_link_url("/etc/hostname")
+    Traceback (most recent call last):
+    ...
+    rover_planner.errors.VehicleError: --connect /etc/hostname: not a link: expected udpin:, udpout:, udp:, \
+udpbcast:, tcp:, tcpin: or a serial device
+    """
+    if url.startswith(LINK_SCHEMES) or (url.upper().startswith("COM") and url[3:].isdigit()):
+        return
+    with contextlib.suppress(OSError):
+        if stat.S_ISCHR(os.stat(url).st_mode):
+            return  # a serial port (/dev/ttyUSB0, /dev/serial/by-id/...)
+    raise VehicleError(f"{option} {url}: not a link: expected {', '.join(LINK_SCHEMES)} or a serial device")
+
+
+def connect(url: str, gcs_sysid: int = 255, compid: int = mavlink.MAV_COMP_ID_MISSIONPLANNER,
+            option: str = "--connect") -> Any:
     """A pymavlink connection (`udpin:`, `udpout:`, `tcp:`, serial) identifying as a ground station."""
+    check_link_url(url, option)
     use_mavlink2()
     try:
         return mavutil.mavlink_connection(url, source_system=gcs_sysid, source_component=compid,
                                           dialect="ardupilotmega", autoreconnect=True)
     except (OSError, ValueError) as e:
-        raise VehicleError(f"--connect {url}: {getattr(e, 'strerror', None) or e}") from None
+        raise VehicleError(f"{option} {url}: {getattr(e, 'strerror', None) or e}") from None
 
 
 def wait_vehicle(conn: Any, timeout_s: float = 10.0) -> Vehicle:

@@ -9,6 +9,8 @@ import sys
 import pytest
 from conftest import MISSIONS
 
+from rover_planner.log_reader import LogReader
+
 PAPER = [str(MISSIONS / f"paper_setup{i}.yaml") for i in (1, 2, 3)]
 FIELDS = ("plan_ms", "expanded", "length_m", "turns", "heading_change_deg", "travel_s", "pivot_s", "driven_m",
           "driven_turns")
@@ -58,12 +60,16 @@ def test_markdown_png_and_logs(unknown):
     assert len(list((d / "logs").glob("paper_setup*-*.mcap"))) == 9
 
 
-def test_with_the_true_world_known_nothing_is_replanned():
-    r = _compare(PAPER[1], "--known", "full", "--algorithms", "astar,amended", "--repeats", "1", "--json")
+def test_with_the_true_world_known_nothing_is_replanned(tmp_path):
+    r = _compare(PAPER[1], "--known", "full", "--algorithms", "astar,amended", "--repeats", "1", "--json",
+                 "--logs", str(tmp_path))
     assert r.returncode == 0, r.stderr
     for row in json.loads(r.stdout)["rows"]:
         assert row["goal"] and row["replans"] == 0 and row["collisions"] == 0
-        assert row["driven_m"] == pytest.approx(row["length_m"], abs=0.3)
+        # The drive plans from the way the rover faces (the table's first plan leaves that rotation free).
+        plans = [json.loads(m.data) for ch, m in LogReader(tmp_path / f"paper_setup2-{row['algorithm']}.mcap")
+                 .messages() if ch.topic == "/planner/events" and json.loads(m.data)["kind"] == "plan"]
+        assert len(plans) == 1 and row["driven_m"] == pytest.approx(plans[0]["length_m"], abs=0.3)
 
 
 @pytest.mark.parametrize("args, message", [(["--algorithms", "astar,dijkstra"], "--algorithms"),

@@ -14,6 +14,7 @@ import pytest
 from conftest import MISSIONS
 from sitl_harness import simulator_thread, wall_mission
 
+from rover_planner.log_analysis import analyse
 from rover_planner.log_reader import LogReader
 from sitl_stub.sim import AUTO
 
@@ -34,9 +35,12 @@ def test_paper_setups_in_the_unknown_environment(setup, tmp_path):
     m = re.search(r"(\d+) replans, (\d+) collisions", summary)
     assert summary.startswith("goal reached") and m is not None
     assert int(m.group(2)) == 0
-    # Setups 2 and 3 put an obstacle across every route of an empty map: the rover must find it and
-    # replan. Setup 1's first route (north, then east) passes both walls with the rover's clearance.
-    assert int(m.group(1)) >= (0 if setup == 1 else 1)
+    # The obstacles were found by the lidar (on an empty map, some before the first plan: the rover
+    # looks while it is told to arm); setup 2's L needs at least one replan whatever was seen first.
+    (log,) = (tmp_path / "logs").glob("run-*.mcap")
+    grid = analyse(log).grid
+    assert grid is not None and grid[0].sum() >= 3
+    assert int(m.group(1)) >= (1 if setup == 2 else 0)
 
 
 def test_warehouse_with_hidden_pallets(tmp_path):
@@ -66,6 +70,24 @@ def test_no_vehicle_exits_4(tmp_path):
     r = _run(str(MISSIONS / "paper_setup1.yaml"), "--connect", "udpout:127.0.0.1:9", "--wait", "1", "--no-log",
              cwd=tmp_path)
     assert r.returncode == 4 and "no vehicle heartbeat within 1 s" in r.stderr
+
+
+def test_a_file_is_not_a_link_and_is_never_opened_or_run(tmp_path):
+    # pymavlink reads a file as a log, and runs one under a /bin/ directory: --connect and --gcs refuse both.
+    script = tmp_path / "bin" / "vehicle"
+    script.parent.mkdir()
+    script.write_text(f"#!/bin/sh\ntouch {tmp_path / 'ran'}\n")
+    script.chmod(0o755)
+    for args in (["run", str(MISSIONS / "paper_setup1.yaml"), "--connect", str(script)],
+                 ["serve", "--mission", str(MISSIONS / "paper_setup1.yaml"), "--vehicle", "udpout:127.0.0.1:9",
+                  "--gcs", str(script)]):
+        r = subprocess.run([sys.executable, "-m", "rover_planner", *args, "--no-log"], capture_output=True,
+                           text=True, timeout=30, cwd=tmp_path)
+        option = args[-2]
+        assert r.returncode == 4 and r.stderr.strip().splitlines()[-1] == (
+            f"rover-planner: error: {option} {script}: not a link: expected udpin:, udpout:, udp:, udpbcast:, "
+            "tcp:, tcpin: or a serial device"), r.stderr
+    assert not (tmp_path / "ran").exists()
 
 
 def test_ctrl_c_holds_the_rover():

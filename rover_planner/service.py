@@ -9,6 +9,10 @@ answers the command with COMMAND_ACK, both in the vehicle's name; then it keeps
 replanning from the rover's lidar reports as `run` does. It speaks to the vehicle as
 sysid 255, component 191 (onboard computer), so the vehicle's mission-protocol replies
 to it are told apart from the GCS's and not forwarded.
+
+Each link gets at most BATCH messages per turn of the loop, and a ground station at most
+PEER_RATE a second (the rest is dropped, not forwarded, and reported once), so a flood
+from one station neither starves the vehicle link nor reaches the vehicle.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from rover_planner.errors import RoverPlannerError
 from rover_planner.geo import GeoPoint, geo_to_enu
 from rover_planner.mission import Mission
 from rover_planner.mission_runner import MissionRun, known_grid
+from rover_planner.rate_limit import RateLimit
 from rover_planner.route import route_metrics
 from rover_planner.run_log import RunLog
 from rover_planner.signing import sign_connection, signing_timestamp
@@ -31,6 +36,7 @@ from rover_planner.vehicle_commands import Vehicle, connect, request_message, wa
 
 SERVICE_COMPID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
 GOTO_COMMANDS = {mavlink.MAV_CMD_DO_REPOSITION}
+BATCH = 500  # messages read from one link before the next link's turn
 
 
 class PlannerService:
@@ -44,6 +50,7 @@ class PlannerService:
         self.signed = signing_key is not None
         self.allowed_gcs = allowed_gcs  # None: every ground station may command the vehicle through us
         self.ignored: dict[int, int] = {}
+        self.limit = RateLimit()  # per GCS link
         log = log or RunLog(None, mission)
         self.vehicle_conn = connect(vehicle_url, sysid, SERVICE_COMPID, option="--vehicle")  # MAVLink 2 for all links
         if signing_key is not None:
@@ -93,15 +100,22 @@ class PlannerService:
         """Route and plan until `stop()`."""
         while not self.stopped:
             busy = False
-            while self.vehicle_conn.recv_msg() is not None:  # each is observed by the follower's message hook
+            for _ in range(BATCH):
+                if self.vehicle_conn.recv_msg() is None:  # each is observed by the follower's message hook
+                    break
                 busy = True
             self.follower.act()
-            for g in self.gcs:
-                msg = g.recv_msg()
-                while msg is not None:
-                    busy = True
-                    self._from_gcs(msg)
+            for i, g in enumerate(self.gcs):
+                for _ in range(BATCH):
                     msg = g.recv_msg()
+                    if msg is None:
+                        break
+                    busy = True
+                    if self.limit.allow(i):
+                        self._from_gcs(msg)
+            while self.limit.new_offenders:
+                self._status((mavlink.MAV_SEVERITY_WARNING,
+                              f"flood on gcs link {self.limit.new_offenders.pop(0)}: frames dropped"))
             if not busy:
                 time.sleep(0.002)
 

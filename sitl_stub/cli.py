@@ -116,5 +116,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             recorder.close()
     v = sim.vehicle
     print(f"rover-sitl: stopped at {sim.t:.1f} s simulated: {v.distance:.1f} m driven, {sim.collisions} collisions, "
-          f"{link.stats.received} messages in, {link.stats.sent} out, {link.stats.bad} bad", flush=True)
+          f"{link.stats.received} messages in, {link.stats.sent} out, {link.stats.bad} bad, "
+          f"{link.stats.flooded} over a peer's rate limit", flush=True)
     return 0

@@ -5,7 +5,9 @@ and the planner at once); `udpout:HOST:PORT` sends to one address, as ArduPilot'
 SITL does to 14550 by default, and answers whoever replies. Datagrams are parsed
 per peer with pymavlink in robust mode, so garbage, bad CRCs and unknown ids are
 counted and dropped, never raised. Loss, duplication, reordering and latency apply
-to both directions from one seeded RNG.
+to both directions from one seeded RNG. Each peer may send PEER_RATE frames a second
+(rate_limit.py); a flood beyond that is dropped unparsed, and one poll reads for at most
+READ_BUDGET_S, so the simulation's clock keeps its pace whatever arrives.
 
 Example:
     >>> parse_url("udpin:127.0.0.1:14550")
@@ -24,11 +26,13 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from rover_planner.rate_limit import RateLimit
 from rover_planner.recorder import Recorder
 from rover_planner.signing import allow_unsigned, signing_timestamp
 
 Peer = tuple[str, int]
 REORDER_HOLD_S = 0.05
+READ_BUDGET_S = 0.01  # per poll: the kernel drops what a flood leaves in the socket buffer
 
 
 def parse_url(url: str) -> tuple[str, str, int]:
@@ -58,6 +62,7 @@ class LinkStats:
     received: int = 0
     dropped: int = 0
     bad: int = 0
+    flooded: int = 0  # datagrams over a peer's rate limit, dropped unread
 
 
 @dataclass(order=True)
@@ -96,6 +101,7 @@ class Link:
         self.parsers: dict[Peer, Any] = {}
         self.refused: dict[Peer, int] = {}  # peer -> frames refused for a missing or bad signature
         self.new_offenders: list[Peer] = []
+        self.limit = RateLimit()
         self.impair = impairment
         # One RNG per direction: what telemetry the vehicle sends does not shift the dice for what it hears.
         self.rng = {"out": random.Random(seed), "in": random.Random(seed + 1)}
@@ -173,6 +179,7 @@ class Link:
         self.flush()
         if timeout > 0:
             select.select([self.sock], [], [], timeout)
+        stop = time.monotonic() + READ_BUDGET_S
         while True:
             try:
                 data, peer = self.sock.recvfrom(65535)
@@ -180,7 +187,13 @@ class Link:
                 break
             except OSError:  # e.g. ECONNREFUSED from an earlier udpout send
                 continue
-            self._impaired("in", data, peer, self.inbox)
+            now = time.monotonic()
+            if self.limit.allow(peer, now):
+                self._impaired("in", data, peer, self.inbox)
+            else:
+                self.stats.flooded += 1
+            if now > stop:
+                break
         now = time.monotonic()
         out: list[tuple[Any, Peer]] = []
         while self.inbox and self.inbox[0].due <= now:

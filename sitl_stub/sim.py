@@ -137,6 +137,9 @@ class Simulator:
             while self.link.new_offenders:
                 host, port = self.link.new_offenders.pop(0)
                 self.statustext(mavlink.MAV_SEVERITY_WARNING, f"unsigned frames from {host}:{port} refused")
+            while self.link.limit.new_offenders:
+                host, port = self.link.limit.new_offenders.pop(0)
+                self.statustext(mavlink.MAV_SEVERITY_WARNING, f"flood from {host}:{port}: frames dropped")
             if time.monotonic() >= due:
                 self.step(dt)
 

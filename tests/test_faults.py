@@ -65,8 +65,10 @@ def test_planner_killed_the_stub_holds_or_carries_on_as_fs_gcs_enable_says():
                 proc.wait(timeout=10)
                 time.sleep(2.5)  # past FS_TIMEOUT (1.5 s)
                 assert sim.mode == expected
-                if expected == AUTO:
-                    assert sim.vehicle.speed > 0.0 or sim.mission_complete
+                if expected == AUTO:  # still driving (or pivoting) the mission
+                    driven = sim.vehicle.distance + sim.vehicle.pivot_time
+                    assert _wait(lambda d=driven: sim.vehicle.distance + sim.vehicle.pivot_time > d, 2.0) \
+                        or sim.mission_complete
             finally:
                 if proc.poll() is None:
                     proc.kill()
@@ -118,3 +120,66 @@ def test_a_collision_marks_what_the_rover_ran_into():
     run._bumped()
     assert [tuple(c) for c in zip(*run.known.nonzero()[::-1], strict=True)] == [(3, 2)]
     assert run.inflated[2, 3] and not run.known[2, 2]  # never the rover's own cell
+
+
+FLOODER = """
+import socket, sys, time
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+mav = mavlink.MAVLink(None, srcSystem=66, srcComponent=190)
+frames = [mavlink.MAVLink_mission_request_int_message(1, 1, 0, 0).pack(mav),
+          mavlink.MAVLink_param_request_list_message(1, 1).pack(mav)]
+sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+end, sent = time.monotonic() + float(sys.argv[2]), 0
+while time.monotonic() < end:
+    for _ in range(100):
+        try:
+            sock.sendto(frames[sent % 2], ("127.0.0.1", int(sys.argv[1])))
+        except OSError:
+            pass
+        sent += 1
+print(sent)
+"""
+
+
+def test_a_flood_of_requests_does_not_starve_the_vehicle():
+    # One peer sends MISSION_REQUEST_INT and PARAM_REQUEST_LIST as fast as it can; the stub keeps its
+    # simulated clock, its heartbeats and its mission protocol for everyone else, and says so once.
+    from rover_planner.geo import GeoPoint
+    from rover_planner.mission_protocol import MissionClient, mission_items
+    from rover_planner.sitl_process import free_udp_port
+    from rover_planner.vehicle_commands import connect, wait_vehicle
+
+    port = free_udp_port()
+    stub = _stub(port)
+    gcs = connect(f"udpout:127.0.0.1:{port}")
+    flood = None
+    try:
+        vehicle = wait_vehicle(gcs, 20)
+        flood = subprocess.Popen([sys.executable, "-c", FLOODER, str(port), "6"], stdout=subprocess.PIPE, text=True)
+        time.sleep(1.0)  # the flood is on
+        boot = []
+        texts = []
+        deadline = time.monotonic() + 3.0
+        while time.monotonic() < deadline:
+            msg = gcs.recv_match(type=["SYSTEM_TIME", "STATUSTEXT"], blocking=True, timeout=0.5)
+            if msg is not None and msg.get_type() == "SYSTEM_TIME":
+                boot.append((time.monotonic(), msg.time_boot_ms / 1000.0))
+            elif msg is not None:
+                texts.append(msg.text)
+        home = GeoPoint(-35.363262, 149.165237, 584.0)
+        items = mission_items(home, [GeoPoint(-35.363262 + i * 1e-5, 149.165237) for i in range(1, 41)])
+        client = MissionClient(gcs, vehicle.sysid, vehicle.compid)
+        report = client.upload(items)
+        client.verify(items)
+        sent = int(flood.communicate(timeout=30)[0])
+    finally:
+        for p in (flood, stub):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait(timeout=10)
+        gcs.close()
+    assert sent > 50_000  # the flood really was one (frames in 6 s)
+    (w0, t0), (w1, t1) = boot[0], boot[-1]
+    assert (t1 - t0) / (w1 - w0) > 0.8 * 2  # the stub runs at --speedup 2: its clock kept (most of) its pace
+    assert report.items == 41
+    assert any(t.startswith("flood from 127.0.0.1:") for t in texts)

@@ -8,7 +8,7 @@ collisions, failed uploads, replans, peak memory, and the frames the planner sen
 received against the frames its log holds, and writes them to docs/reliability.md
 with `--write`.
 
-    python benchmarks/soak.py [--hours 2] [--speedup 25] [--loss 0.1] [--seed 1] [--write]
+    python benchmarks/soak.py [--hours 2] [--speedup 25] [--loss 0.1] [--seed 1] [--write] [--logs DIR]
 """
 
 from __future__ import annotations
@@ -61,8 +61,10 @@ def soak(hours: float, speedup: float, loss: float, seed: int, logs: Path) -> di
     wall0 = time.monotonic()
     try:
         vehicle = wait_vehicle(conn, 20)
+        log = RunLog(rec, mission)
+        log.session("soak", ["benchmarks/soak.py", *sys.argv[1:]])  # the map origin, for replay's track
         run = MissionRun(conn, vehicle, replace(mission, goals=[]), mission.planner, mission.grid.blocked,
-                         show=lambda text: None, log=RunLog(rec, mission), timeout_s=hours * 3600 / speedup * 3)
+                         show=lambda text: None, log=log, timeout_s=hours * 3600 / speedup * 3)
         run.ask_telemetry()
         arm(conn, vehicle)
         while run.sim_time_s < hours * 3600:
@@ -135,9 +137,12 @@ def main() -> None:
     p.add_argument("--loss", type=float, default=0.1)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--write", action="store_true", help="write docs/reliability.md")
+    p.add_argument("--logs", type=Path, help="keep the planner's and the stub's MCAP logs in this directory")
     args = p.parse_args()
     with tempfile.TemporaryDirectory() as d:
-        figures = soak(args.hours, args.speedup, args.loss, args.seed, Path(d))
+        logs = args.logs or Path(d)
+        logs.mkdir(parents=True, exist_ok=True)
+        figures = soak(args.hours, args.speedup, args.loss, args.seed, logs)
     text = report(figures, args)
     print(text)
     if args.write:

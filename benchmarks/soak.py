@@ -67,7 +67,8 @@ def soak(hours: float, speedup: float, loss: float, seed: int, logs: Path) -> di
                          show=lambda text: None, log=log, timeout_s=hours * 3600 / speedup * 3)
         run.ask_telemetry()
         arm(conn, vehicle)
-        while run.sim_time_s < hours * 3600:
+        in_a_row = 0  # goals found unreachable one after another: 20 means the rover is walled in
+        while run.sim_time_s < hours * 3600 and in_a_row < 20:
             if sitl.exited() is not None:
                 raise RoverPlannerError(f"the simulator exited: {sitl.error()}")
             figures["goals"] += 1
@@ -75,13 +76,16 @@ def soak(hours: float, speedup: float, loss: float, seed: int, logs: Path) -> di
                 run.go_to(free_goals(mission, rng, 1))
                 reached = run.follow(600 / speedup)  # 10 simulated minutes per goal at most
                 figures["reached" if reached else "timeouts"] += 1
+                in_a_row = 0
             except NoRouteError:  # walled in by pallets, on the map or found on the way
                 figures["unreachable"] += 1
+                in_a_row += 1
             except MissionTransferError:
                 figures["failed_uploads"] += 1
             run.goals = []
             print(f"\rsim {run.sim_time_s / 3600:.2f} h: {figures['reached']} goals reached, "
                   f"{run.summary.replans} replans, {run.summary.collisions} collisions", end="", file=sys.stderr)
+        figures["stuck"] = "yes" if in_a_row >= 20 else "no"
         figures["replans"], figures["collisions"] = run.summary.replans, run.summary.collisions
         figures["uploads"] = run.summary.uploads
         figures["sim_hours"] = round(run.sim_time_s / 3600, 2)
@@ -120,6 +124,7 @@ planner driving as `run` does, both sides recorded to MCAP.
 | distance driven | {f['distance_km']} km | |
 | goals tried / reached | {f['goals']} / {f['reached']} | |
 | goals found unreachable (pallets) / timed out | {f['unreachable']} / {f['timeouts']} | |
+| rover walled in (20 goals unreachable in a row) | {f['stuck']} | no: {ok(f['stuck'] == 'no')} |
 | collisions | {f['collisions']} | 0: {ok(f['collisions'] == 0)} |
 | failed uploads | {f['failed_uploads']} of {f['uploads']} | 0: {ok(f['failed_uploads'] == 0)} |
 | replans | {f['replans']} | |

@@ -181,14 +181,16 @@ class MissionClient:
                 return
         raise MissionTransferError(f"vehicle {self.target[0]} did not acknowledge MISSION_CLEAR_ALL")
 
-    def set_current(self, seq: int) -> None:
-        """Make item `seq` the one the vehicle executes (MISSION_SET_CURRENT until MISSION_CURRENT shows it)."""
+    def set_current(self, seq: int, or_later: bool = False) -> None:
+        """Make item `seq` the one the vehicle executes (MISSION_SET_CURRENT until MISSION_CURRENT shows it).
+        `or_later`: a later item counts too, so that a resend never drags a rover that is already driving
+        the mission back along it."""
         for _ in range(RETRIES + 1):
             self.conn.mav.mission_set_current_send(*self.target, seq)
             deadline = time.monotonic() + TIMEOUT_S
             while time.monotonic() < deadline:
                 msg = self._recv(["MISSION_CURRENT"], deadline - time.monotonic())
-                if msg is not None and msg.seq == seq:
+                if msg is not None and (msg.seq == seq or (or_later and msg.seq > seq)):
                     return
         raise MissionTransferError(f"vehicle {self.target[0]} did not make item {seq} current")
 

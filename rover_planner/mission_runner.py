@@ -50,6 +50,12 @@ SENSING_TOLERANCE_M = 0.05
 STALE_POSE_S = 0.25  # a lidar report is placed from a pose at most this old: 10 Hz asked, one lost at most
 LINK_LOST_S = 3.0  # heartbeats come at 1 Hz: three missed in a row is a lost link
 GCS_HEARTBEAT_S = 1.0
+# Stopping first: an obstacle on the route nearer than the rover drives while a replan is uploaded (one
+# lost frame: UPLOAD_WAIT_S of wall time, in the vehicle's time however fast its clock runs) plus its
+# stopping distance gets a HOLD before the replan, resent every STOP_RESEND_S until acknowledged.
+UPLOAD_WAIT_S = 1.5
+STOP_RESEND_S = 0.1
+STOP_RETRIES = 20
 
 
 @dataclass
@@ -113,6 +119,8 @@ class MissionRun:
         self.last_heartbeat = time.monotonic()
         self.last_beat = 0.0  # when we last sent our own
         self.pose_seen = (0.0, 0.0)  # wall time of the last position, of the last attitude
+        self.clock_rate = 1.0  # vehicle seconds per wall second (a simulator may run faster)
+        self._clock_mark: tuple[float, float] | None = None  # (wall, vehicle) where the rate was last measured
         # Flags raised while observing, acted on by act():
         self.blocked = False  # the route crosses a newly seen obstacle
         self.collided = False
@@ -280,6 +288,11 @@ class MissionRun:
                 self._recover(why)
             elif self.collided or self.blocked:
                 resume = self.collided
+                if self.blocked and self._blocked_ahead_m() < self._stop_horizon_m():
+                    self.log.event("stop", "info", "HOLD: an obstacle on the route is nearer than the rover "
+                                   "would drive before the replan is in")
+                    set_mode(self.conn, self.vehicle, "HOLD", timeout_s=STOP_RESEND_S, retries=STOP_RETRIES)
+                    self.mode, resume = ROVER_MODES["HOLD"], True
                 self.blocked = self.collided = False
                 self._replan(resume)
         except LinkError:
@@ -340,7 +353,7 @@ class MissionRun:
         except MissionTransferError as e:
             self.log.event("verify", "warning", f"{what}: {e}")
             self.plan_and_upload()
-            self.client.set_current(1)
+            self.client.set_current(1, or_later=True)
             verdict = "mission re-uploaded"
         if not self.armed:
             arm(self.conn, self.vehicle)
@@ -372,10 +385,21 @@ class MissionRun:
         self.velocity = (msg.vy / 100.0, msg.vx / 100.0)
         self.position_t = msg.time_boot_ms / 1000.0
         self.sim_time_s = self.boot_offset_s + msg.time_boot_ms / 1000.0
+        self._measure_clock()
         if self.started_s is None:
             self.started_s = self.sim_time_s
         if rebooted:
             self.recover_why = "vehicle rebooted"
+
+    def _measure_clock(self) -> None:
+        """The vehicle's clock rate against ours, over windows of two wall seconds or more."""
+        now = time.monotonic()
+        if self._clock_mark is None or self.sim_time_s < self._clock_mark[1]:  # first, or a reboot
+            self._clock_mark = (now, self.sim_time_s)
+        elif now - self._clock_mark[0] >= 2.0:
+            self.clock_rate = min(max((self.sim_time_s - self._clock_mark[1]) / (now - self._clock_mark[0]), 0.1),
+                                  1000.0)
+            self._clock_mark = (now, self.sim_time_s)
 
     def _obstacles(self, msg: Any) -> None:
         assert self.position is not None
@@ -415,6 +439,28 @@ class MissionRun:
         box = (slice(y0, y1 + 1), slice(x0, x1 + 1))
         self.inflated[box] |= inflate(self.known[box], self.mission.vehicle.radius_m / self.res)
 
+    def _blocked_ahead_m(self) -> float:
+        """Distance along the rest of the route to its first cell blocked (after inflation); inf if none."""
+        if self.route is None:
+            return math.inf
+        first = self.route.marks[max(self.current - 1, 0)] if self.current >= 1 else 0
+        rest = self.route.cells[first:]
+        hit = np.flatnonzero(self.inflated[rest[:, 1], rest[:, 0]])
+        if len(hit) == 0:
+            return math.inf
+        k = int(hit[0])
+        steps = np.hypot(*np.diff(rest[:k + 1], axis=0).T).sum() * self.res
+        here = self._here()
+        near = int(np.argmin(np.abs(rest[:k + 1] - np.array(here)).sum(axis=1)))  # the rover's place on it
+        return float(steps - np.hypot(*np.diff(rest[:near + 1], axis=0).T).sum() * self.res)
+
+    def _stop_horizon_m(self) -> float:
+        """How far the rover goes before a replan takes over: at speed for one lost frame's wait (in the
+        vehicle's time), then braking, plus its radius."""
+        v = self.mission.vehicle
+        speed = max(math.hypot(*self.velocity), v.speed_m_s)
+        return speed * UPLOAD_WAIT_S * self.clock_rate + speed ** 2 / (2 * v.accel_m_s2) + v.radius_m
+
     def _route_blocked(self) -> bool:
         if self.route is None:
             return False
@@ -427,7 +473,9 @@ class MissionRun:
         while the new one was on its way (the vehicle ended its mission in HOLD)."""
         self.summary.replans += 1
         self.plan_and_upload()
-        self.client.set_current(1)
+        self.client.set_current(1, or_later=True)
+        if self.done:
+            return  # the new route was driven to its goal meanwhile: AUTO again would start it over
         if resume or self.mode != ROVER_MODES["AUTO"]:
             set_mode(self.conn, self.vehicle, "AUTO")
             self.mode = ROVER_MODES["AUTO"]

@@ -80,14 +80,17 @@ def planning_grid(grid: GridMap, radius_m: float) -> np.ndarray:
 
 def _open_way_out(blocked: np.ndarray, grid: GridMap, start: tuple[int, int], radius_m: float) -> None:
     """A rover already inside the clearance zone (drifted there, or an obstacle appeared beside
-    it) may drive out: free cells within one clearance of it are opened, obstacles stay shut."""
+    it) may drive out: free cells within one clearance of it are opened, obstacles stay shut.
+    Its own cell is open even if marked an obstacle: its centre is there (after a collision,
+    a lidar mark on the obstacle's edge can fall on it)."""
     x, y = start
-    if not blocked[y, x] or grid.blocked[y, x]:
+    if not blocked[y, x]:
         return
     r = int(np.ceil(radius_m / grid.resolution)) + 1
     y0, x0 = max(0, y - r), max(0, x - r)
     window = blocked[y0 : y + r + 1, x0 : x + r + 1]
     window &= grid.blocked[y0 : y + r + 1, x0 : x + r + 1]
+    blocked[y, x] = False
 
 
 def _place(cell: tuple[int, int]) -> str:

@@ -15,6 +15,7 @@ import contextlib
 import os
 import stat
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -98,16 +99,26 @@ def wait_vehicle(conn: Any, timeout_s: float = 10.0) -> Vehicle:
     raise VehicleError(f"no vehicle heartbeat within {timeout_s:g} s")
 
 
-def command(conn: Any, vehicle: Vehicle, cmd: int, *params: float) -> None:
-    """COMMAND_LONG with retries (confirmation counts up) until COMMAND_ACK; raises VehicleError unless ACCEPTED."""
+def command(conn: Any, vehicle: Vehicle, cmd: int, *params: float, timeout_s: float = ACK_TIMEOUT_S,
+            retries: int = RETRIES, in_effect: Callable[[Any], bool] | None = None) -> None:
+    """COMMAND_LONG with retries (confirmation counts up) until COMMAND_ACK; raises VehicleError unless ACCEPTED.
+    `in_effect(heartbeat)`: the vehicle's HEARTBEAT showing the command done counts as its ACK, so that a
+    lost ACK is not answered by a resend that lands after the vehicle has moved on (a mode change)."""
     p = [*params, *([0.0] * (7 - len(params)))]
     name = mavlink.enums["MAV_CMD"][cmd].name if cmd in mavlink.enums["MAV_CMD"] else str(cmd)
-    for confirmation in range(RETRIES + 1):
+    kinds = ["COMMAND_ACK", "HEARTBEAT"] if in_effect is not None else ["COMMAND_ACK"]
+    for confirmation in range(retries + 1):
         conn.mav.command_long_send(vehicle.sysid, vehicle.compid, cmd, confirmation, *p)
-        deadline = time.monotonic() + ACK_TIMEOUT_S
+        deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            ack = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=deadline - time.monotonic())
-            if ack is None or ack.command != cmd or ack.get_srcSystem() != vehicle.sysid:
+            ack = conn.recv_match(type=kinds, blocking=True, timeout=deadline - time.monotonic())
+            if ack is None or ack.get_srcSystem() != vehicle.sysid:
+                continue
+            if ack.get_type() == "HEARTBEAT":
+                if in_effect is not None and in_effect(ack):
+                    return
+                continue
+            if ack.command != cmd:
                 continue
             if ack.result == mavlink.MAV_RESULT_ACCEPTED:
                 return
@@ -133,7 +144,8 @@ def mission_start(conn: Any, vehicle: Vehicle) -> None:
     command(conn, vehicle, mavlink.MAV_CMD_MISSION_START, 0, 0)
 
 
-def set_mode(conn: Any, vehicle: Vehicle, mode: str) -> None:
+def set_mode(conn: Any, vehicle: Vehicle, mode: str, timeout_s: float = ACK_TIMEOUT_S, retries: int = RETRIES) -> None:
     """Switch to a Rover mode by name (DO_SET_MODE with the custom mode)."""
-    command(conn, vehicle, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-            ROVER_MODES[mode])
+    number = ROVER_MODES[mode]
+    command(conn, vehicle, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number,
+            timeout_s=timeout_s, retries=retries, in_effect=lambda hb: hb.custom_mode == number)

@@ -50,6 +50,16 @@ def _turn_cost(text: str) -> float | str:
 
 
 
+def _positive_mb(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 1.0):
+        raise argparse.ArgumentTypeError(f"expected a size in MB of at least 1, not {text!r}")
+    return value
+
+
 def _algorithms(text: str) -> list[str]:
     names = [t.strip() for t in text.split(",") if t.strip()]
     bad = [n for n in names if n not in ALGORITHMS]
@@ -143,6 +153,8 @@ def _link_options(p: argparse.ArgumentParser) -> None:
                      help="record the links and the planner's topics to this MCAP file "
                           "(default: logs/<command>-<time>.mcap)")
     log.add_argument("--no-log", action="store_true", help="record nothing")
+    p.add_argument("--log-max-mb", type=_positive_mb, metavar="MB",
+                   help="cut the log into parts of about this size: FILE.mcap, FILE.2.mcap, ... (default 1024)")
     signing_options(p)
 
 
@@ -280,14 +292,15 @@ def _signing_key(args: argparse.Namespace) -> bytes | None:
 
 def _open_recorder(args: argparse.Namespace, command: str) -> Recorder | None:
     """The MCAP log of this command (before any link is opened, so a bad path stops nothing midway)."""
-    from rover_planner.recorder import Recorder, default_log_path
+    from rover_planner.recorder import DEFAULT_MAX_BYTES, Recorder, default_log_path
 
     if args.no_log:
         return None
     path = Path(args.log) if args.log else default_log_path(command)
     if path.suffix.lower() != ".mcap":
         raise LogFileError(str(path), "--log", "", "must name a .mcap file")
-    return Recorder(path, exclusive=not args.log)
+    max_bytes = int(args.log_max_mb * 2**20) if args.log_max_mb else DEFAULT_MAX_BYTES
+    return Recorder(path, exclusive=not args.log, max_bytes=max_bytes)
 
 
 def _close_recorder(rec: Recorder | None) -> None:

@@ -14,6 +14,11 @@ process killed with SIGKILL leaves a file readable up to the last second; `close
 writes the summary and index. A write error mid-run is reported once through `warn`
 and recording stops; the mission goes on.
 
+With `max_bytes`, the log is cut into parts: when a part has grown past it (checked at
+each flush) it is finished and the next one started, `run-X.mcap`, `run-X.2.mcap`, ...
+Each part is a complete MCAP file with its own schemas and channels and the metadata
+records written so far (attachments stay in the first), so any part opens on its own.
+
 Example:
     >>> import tempfile, pathlib
     >>> from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -51,6 +56,7 @@ from rover_planner.log_topics import EVENTS_SCHEMA, EVENTS_TOPIC, RAW_SCHEMA, RA
 from rover_planner.mavlink_json import UNKNOWN_SCHEMA, is_unknown, message_json, message_schema, schema_name, to_json
 
 MIN_FREE_BYTES = 16 * 2**20
+DEFAULT_MAX_BYTES = 1024 * 2**20  # per part of a log (--log-max-mb)
 _RAW_JSON_SCHEMA = {
     "$schema": "https://json-schema.org/draft/2020-12/schema", "title": RAW_SCHEMA,
     "description": "One MAVLink frame exactly as it crossed the link (header, payload, CRC, signature).",
@@ -74,6 +80,15 @@ def default_log_path(command: str, directory: str | Path = "logs") -> Path:
     return path
 
 
+def part_path(path: Path, part: int) -> Path:
+    """The file of part `part` (1: `path` itself) of a log cut by size.
+
+    >>> part_path(Path("logs/run-1.mcap"), 3).as_posix()
+    'logs/run-1.3.mcap'
+    """
+    return path if part == 1 else path.with_name(f"{path.stem}.{part}{path.suffix}")
+
+
 def _warn(text: str) -> None:
     print(f"rover-planner: warning: {text}", file=sys.stderr, flush=True)
 
@@ -83,28 +98,25 @@ class Recorder:
     `exclusive`: LogFileError if it exists)."""
 
     def __init__(self, path: str | Path, *, flush_s: float = 1.0, warn: Callable[[str], None] = _warn,
-                 exclusive: bool = False) -> None:
+                 exclusive: bool = False, max_bytes: int | None = None) -> None:
         self.path = Path(path)
         self.warn = warn
         self.failed: str | None = None
         self.messages = 0
+        self.max_bytes = max_bytes
+        self.parts = [self.path]  # the files written, in order
+        self._exclusive = exclusive
         self._lock = threading.Lock()
+        self._metadata: list[tuple[str, dict[str, str]]] = []  # repeated in every part
         try:
             if self.path.parent.exists() and not self.path.parent.is_dir():
                 raise LogFileError(str(self.path), "--log", "", f"{self.path.parent} is not a folder")
             self.path.parent.mkdir(parents=True, exist_ok=True)
             if shutil.disk_usage(self.path.parent).free < MIN_FREE_BYTES:
                 raise LogFileError(str(self.path), "--log", "", "less than 16 MiB free on its disk")
-            # Closed by close(); the writer owns it meanwhile. Exclusive: a default name never overwrites.
-            self._file = open(self.path, "xb" if exclusive else "wb")  # noqa: SIM115
-            # zstd per chunk: MAVLink JSON shrinks ~10x; chunks close at 1 MiB or every flush_s.
-            self._writer = Writer(self._file, compression=CompressionType.ZSTD)
-            self._writer.start(profile="", library="rover-planner")
-            self._writer.flush()
+            self._open(self.path)
         except OSError as e:
             raise LogFileError(str(self.path), "--log", "", e.strerror or str(e)) from None
-        self._schemas: dict[str, int] = {}
-        self._channels: dict[tuple, int] = {}
         self._links: dict[str, dict[str, str]] = {}
         self._parsers: dict[str, Any] = {}
         self._dirty = False
@@ -112,6 +124,27 @@ class Recorder:
         self._closed = threading.Event()
         self._flusher = threading.Thread(target=self._flush_loop, args=(flush_s,), name="mcap-flush", daemon=True)
         self._flusher.start()
+
+    def _open(self, path: Path) -> None:
+        # Closed by close(); the writer owns it meanwhile. Exclusive: a default name never overwrites.
+        self._file = open(path, "xb" if self._exclusive else "wb")  # noqa: SIM115
+        # zstd per chunk: MAVLink JSON shrinks ~10x; chunks close at 1 MiB or every flush_s.
+        self._writer = Writer(self._file, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library="rover-planner")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[tuple, int] = {}
+        for name, data in self._metadata:
+            self._writer.add_metadata(name, data)
+        self._writer.flush()
+
+    def _next_part(self) -> None:
+        """Finish this part and go on in the next (under the lock)."""
+        self._writer.finish()
+        os.fsync(self._file.fileno())
+        self._file.close()
+        path = part_path(self.path, len(self.parts) + 1)
+        self.parts.append(path)
+        self._open(path)
 
     # --- links -------------------------------------------------------------------------
 
@@ -157,7 +190,7 @@ class Recorder:
                     self.messages += 2
                     if m.get_msgId() == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION and not self._autopilot_version:
                         self._autopilot_version = True
-                        self._writer.add_metadata("autopilot_version", {
+                        self._add_metadata("autopilot_version", {
                             "sysid": str(m.get_srcSystem()), "link": link, **{
                                 k: str(v) for k, v in json.loads(message_json(m)).items()}})
                 self._dirty = True
@@ -230,7 +263,11 @@ class Recorder:
 
     def metadata(self, name: str, data: dict[str, str]) -> None:
         """A metadata record (string keys and values)."""
-        self._guarded(lambda: self._writer.add_metadata(name, {k: str(v) for k, v in data.items()}))
+        self._guarded(lambda: self._add_metadata(name, {k: str(v) for k, v in data.items()}))
+
+    def _add_metadata(self, name: str, data: dict[str, str]) -> None:
+        self._metadata.append((name, data))
+        self._writer.add_metadata(name, data)
 
     def attach_file(self, path: str | Path, media_type: str = "application/octet-stream") -> None:
         """The file's bytes as an attachment named by its path."""
@@ -255,7 +292,7 @@ class Recorder:
 
     def _fail(self, e: OSError) -> None:
         self.failed = e.strerror or str(e)
-        self.warn(f"{self.path}: recording stopped: {self.failed}; the mission goes on")
+        self.warn(f"{self.parts[-1]}: recording stopped: {self.failed}; the mission goes on")
 
     def _flush_loop(self, every_s: float) -> None:
         while not self._closed.wait(every_s):
@@ -269,6 +306,8 @@ class Recorder:
             try:
                 self._writer.flush()
                 self._dirty = False
+                if self.max_bytes is not None and self._file.tell() >= self.max_bytes:
+                    self._next_part()
             except OSError as e:
                 self._fail(e)
                 return

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from rover_planner.cli_parser import OneLineParser
 from rover_planner.errors import LogFileError, RoverPlannerError
 from rover_planner.mission import load_mission
-from rover_planner.recorder import Recorder
+from rover_planner.recorder import DEFAULT_MAX_BYTES, Recorder
 from rover_planner.run_log import RunLog
 from rover_planner.signing import resolve_key, signing_options, sysid_list
 from sitl_stub.link import Impairment, Link, parse_url
@@ -90,7 +90,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.log:
             if not args.log.lower().endswith(".mcap"):
                 raise LogFileError(args.log, "--log", "", "must name a .mcap file")
-            recorder = Recorder(args.log, warn=lambda text: print(f"rover-sitl: warning: {text}", file=sys.stderr))
+            recorder = Recorder(args.log, warn=lambda text: print(f"rover-sitl: warning: {text}", file=sys.stderr),
+                                max_bytes=DEFAULT_MAX_BYTES)
             RunLog(recorder, mission).session("rover-sitl", ["rover-sitl", *(sys.argv[1:] if argv is None else argv)])
     except RoverPlannerError as e:
         print(f"rover-sitl: error: {e}", file=sys.stderr)

@@ -319,3 +319,36 @@ def test_sigterm_stops_run_like_ctrl_c_with_a_complete_log(tmp_path):
     reader = LogReader(log)
     events = [json.loads(m.data)["kind"] for ch, m in reader.messages() if ch.topic == "/planner/events"]
     assert reader.complete and events[-1] == "interrupted"
+
+
+def test_a_log_cut_by_size_is_parts_each_complete(tmp_path):
+    # 64 KiB parts: every part opens on its own (schemas, channels, the metadata so far), and together
+    # they hold every frame once, in order.
+    rec = Recorder(tmp_path / "big.mcap", max_bytes=64 * 1024)
+    rec.metadata("session", {"command": "test"})
+    mav = mavlink.MAVLink(None, 1, 1)
+    sent = 0
+    for burst in range(30):
+        for _ in range(300):
+            rec.frame("vehicle", "in", mavlink.MAVLink_system_time_message(burst, sent).pack(mav))
+            mav.seq = (mav.seq + 1) % 256
+            sent += 1
+        rec.flush()
+    rec.close()
+    assert len(rec.parts) >= 3 and rec.parts[1] == tmp_path / "big.2.mcap"
+    assert sorted(tmp_path.iterdir()) == sorted(rec.parts)
+    boots = []
+    for part in rec.parts:
+        assert part.stat().st_size < 64 * 1024 + 2**20  # one flush's worth past the limit at most
+        with open(part, "rb") as f:
+            reader = make_reader(f)
+            assert [m.name for m in reader.iter_metadata()] == ["session"]
+            boots += [json.loads(m.data)["time_boot_ms"] for _, ch, m in reader.iter_messages()
+                      if ch.topic == "/mavlink/SYSTEM_TIME"]
+    assert boots == list(range(sent))
+
+
+def test_log_part_size_must_be_sensible(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "rover_planner", "run", str(MISSIONS / "paper_setup1.yaml"),
+                        "--log-max-mb", "0.5"], capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert r.returncode == 2 and "--log-max-mb: expected a size in MB of at least 1, not '0.5'" in r.stderr

@@ -38,7 +38,7 @@ from rover_planner.errors import LinkError, LinkLostError, MissionTransferError,
 from rover_planner.geo import GeoPoint, cells_to_geo, geo_to_enu
 from rover_planner.grid import GridMap, inflate
 from rover_planner.mission import Mission, PlannerSettings
-from rover_planner.mission_protocol import MissionClient, mission_items
+from rover_planner.mission_protocol import TIMEOUT_S, MissionClient, mission_items
 from rover_planner.obstacle_map import cells_hit, obstacle_points, off_known
 from rover_planner.planner import home_point, plan_route
 from rover_planner.route import route_metrics
@@ -50,10 +50,13 @@ SENSING_TOLERANCE_M = 0.05
 STALE_POSE_S = 0.25  # a lidar report is placed from a pose at most this old: 10 Hz asked, one lost at most
 LINK_LOST_S = 3.0  # heartbeats come at 1 Hz: three missed in a row is a lost link
 GCS_HEARTBEAT_S = 1.0
-# Stopping first: an obstacle on the route nearer than the rover drives while a replan is uploaded (one
-# lost frame: UPLOAD_WAIT_S of wall time, in the vehicle's time however fast its clock runs) plus its
-# stopping distance gets a HOLD before the replan, resent every STOP_RESEND_S until acknowledged.
-UPLOAD_WAIT_S = 1.5
+# Stopping first: an obstacle on the route nearer than the rover drives while a replan is uploaded (as
+# long as the slowest of the last UPLOADS_SEEN uploads took, or one lost frame's timeout on a link that
+# loses frames; in the vehicle's time however fast its clock runs) plus its stopping distance gets a HOLD
+# before the replan, resent every STOP_RESEND_S until acknowledged. On a clean link uploads take
+# milliseconds and the rover replans on the move.
+UPLOADS_SEEN = 5
+LOSSY = 0.005  # a link losing more than this share of the vehicle's frames (pymavlink's sequence count)
 STOP_RESEND_S = 0.1
 STOP_RETRIES = 20
 
@@ -121,6 +124,7 @@ class MissionRun:
         self.pose_seen = (0.0, 0.0)  # wall time of the last position, of the last attitude
         self.clock_rate = 1.0  # vehicle seconds per wall second (a simulator may run faster)
         self._clock_mark: tuple[float, float] | None = None  # (wall, vehicle) where the rate was last measured
+        self.upload_s: list[float] = []  # wall seconds of the last uploads
         # Flags raised while observing, acted on by act():
         self.blocked = False  # the route crosses a newly seen obstacle
         self.collided = False
@@ -170,6 +174,7 @@ class MissionRun:
                               self.vehicle.ardupilot)
         self.items = items  # what the vehicle should hold: if the upload is cut short, recovery sees it does not
         report = self.client.upload(items)
+        self.upload_s = [*self.upload_s[1 - UPLOADS_SEEN:], report.seconds]
         self.log.event("upload", "info", f"uploaded {report.items} items ({report.retries} retries) in "
                        f"{report.seconds:.2f} s", items=report.items, retries=report.retries, seconds=report.seconds,
                        bytes=report.bytes)
@@ -455,11 +460,15 @@ class MissionRun:
         return float(steps - np.hypot(*np.diff(rest[:near + 1], axis=0).T).sum() * self.res)
 
     def _stop_horizon_m(self) -> float:
-        """How far the rover goes before a replan takes over: at speed for one lost frame's wait (in the
-        vehicle's time), then braking, plus its radius."""
+        """How far the rover goes before a replan takes over: at speed while an upload takes as long as the
+        slowest recent one (in the vehicle's time), then braking, plus its radius."""
         v = self.mission.vehicle
         speed = max(math.hypot(*self.velocity), v.speed_m_s)
-        return speed * UPLOAD_WAIT_S * self.clock_rate + speed ** 2 / (2 * v.accel_m_s2) + v.radius_m
+        upload_s = max(self.upload_s, default=0.0)
+        lost, got = getattr(self.conn, "mav_loss", 0), getattr(self.conn, "mav_count", 0)
+        if lost > LOSSY * max(lost + got, 1):
+            upload_s = max(upload_s, TIMEOUT_S)
+        return speed * upload_s * self.clock_rate + speed ** 2 / (2 * v.accel_m_s2) + v.radius_m
 
     def _route_blocked(self) -> bool:
         if self.route is None:

@@ -86,3 +86,60 @@ def test_no_vehicle_is_a_clear_error():
             wait_vehicle(conn, timeout_s=1.0)
     finally:
         conn.close()
+
+
+def _held(sim) -> list[int]:
+    return [round(i.lat * 1e7) for i in sim.missions.items]
+
+
+@pytest.mark.parametrize("impairment", [Impairment(loss=p, duplicate=0.05, reorder=0.05, latency_ms=200.0 if p == 0.2
+                                                   else 0.0) for p in (0.1, 0.2, 0.3, 0.4)],
+                         ids=["10% loss", "20% loss + 200 ms", "30% loss", "40% loss"])
+def test_a_lossy_upload_completes_or_leaves_the_old_mission(stub, impairment):
+    # No partial mission is ever in force: the vehicle holds either the old mission or the whole new one,
+    # and the planner's verify agrees with what it holds. Up to 30% loss the upload must complete.
+    conn = connect(f"udpout:127.0.0.1:{stub.link.address[1]}")
+    try:
+        vehicle = wait_vehicle(conn)
+        client = MissionClient(conn, vehicle.sysid, vehicle.compid)
+        old = mission_items(stub.home, route(stub, 3))
+        client.upload(old)
+        new = mission_items(stub.home, route(stub, 6)[::-1])
+        stub.link.impair = impairment
+        try:
+            client.upload(new)
+            client.verify(new)
+            done = True
+        except MissionTransferError:
+            done = False
+        stub.link.impair = Impairment()
+        assert _held(stub) == [i.x for i in (new if done else old)[1:]]
+        assert done or impairment.loss > 0.3
+        client.verify(new if done else old)
+    finally:
+        conn.close()
+
+
+def test_link_cut_for_5_s_mid_upload_the_upload_still_completes(stub):
+    import threading
+
+    stub.link.impair = Impairment(latency_ms=20.0)  # 40 ms a round trip: 150 items take 6 s
+    conn = connect(f"udpout:127.0.0.1:{stub.link.address[1]}")
+    try:
+        vehicle = wait_vehicle(conn)
+        items = mission_items(stub.home, route(stub, 150))
+        progress: list[int] = []
+        cut = threading.Timer(1.0, lambda: setattr(stub.link, "impair", Impairment(loss=1.0)))
+        back = threading.Timer(6.0, lambda: setattr(stub.link, "impair", Impairment(latency_ms=20.0)))
+        cut.start()
+        back.start()
+        client = MissionClient(conn, vehicle.sysid, vehicle.compid, progress=lambda done, total: progress.append(done))
+        report = client.upload(items)
+        cut.join()
+        back.join()
+        assert progress[-1] == 151 and report.retries >= 3  # it was cut: 1.5 s timeouts while it lasted
+        assert report.items == 151 and report.seconds > 5.0
+        client.verify(items)
+        assert _held(stub) == [i.x for i in items[1:]]
+    finally:
+        conn.close()

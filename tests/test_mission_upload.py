@@ -108,14 +108,15 @@ def test_a_lossy_upload_completes_or_leaves_the_old_mission(stub, impairment):
         stub.link.impair = impairment
         try:
             client.upload(new)
-            client.verify(new)
             done = True
         except MissionTransferError:
             done = False
         stub.link.impair = Impairment()
-        assert _held(stub) == [i.x for i in (new if done else old)[1:]]
+        held = _held(stub)
+        # A failed upload may still have landed (every final ACK lost): the old mission or the new, whole.
+        assert held == [i.x for i in new[1:]] if done else held in ([i.x for i in old[1:]], [i.x for i in new[1:]])
         assert done or impairment.loss > 0.3
-        client.verify(new if done else old)
+        client.verify(new if held == [i.x for i in new[1:]] else old)
     finally:
         conn.close()
 

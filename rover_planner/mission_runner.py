@@ -303,7 +303,7 @@ class MissionRun:
         except LinkError:
             if not (self.link_lost or self.recover_why):
                 raise
-            self.log.event("link_lost", "warning", "a transfer was cut short by the lost link; retried when it is back")
+            self.log.event("transfer_cut", "warning", "a transfer cut short by the lost link: retried when it is back")
             self.recover_why = self.recover_why or "link back"
 
     def _bumped(self) -> None:

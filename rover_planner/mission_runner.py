@@ -121,7 +121,7 @@ class MissionRun:
         self.route: _Route | None = None
         self.last_heartbeat = time.monotonic()
         self.last_beat = 0.0  # when we last sent our own
-        self.pose_seen = (0.0, 0.0)  # wall time of the last position, of the last attitude
+        self.position_seen = self.attitude_seen = 0.0  # wall times of the last position and attitude
         self.clock_rate = 1.0  # vehicle seconds per wall second (a simulator may run faster)
         self._clock_mark: tuple[float, float] | None = None  # (wall, vehicle) where the rate was last measured
         self.upload_s: list[float] = []  # wall seconds of the last uploads
@@ -201,6 +201,11 @@ class MissionRun:
             raise
 
     @property
+    def pose_seen(self) -> float:
+        """The older of the last position's and the last attitude's wall times (0: not both heard yet)."""
+        return min(self.position_seen, self.attitude_seen)
+
+    @property
     def done(self) -> bool:
         return not self.goals
 
@@ -242,8 +247,8 @@ class MissionRun:
         self._keep_link(time.monotonic())
 
     def observe(self, msg: Any) -> None:
-        """Take one message from the vehicle into account (others are ignored): state and flags only,
-        no I/O, since it runs inside whatever transfer is receiving."""
+        """Take one message from the vehicle into account (others are ignored): state, flags and log
+        entries only, never a MAVLink exchange, since it runs inside whatever transfer is receiving."""
         if msg.get_srcSystem() != self.vehicle.sysid:
             return
         kind = msg.get_type()
@@ -260,8 +265,8 @@ class MissionRun:
             self.heading = math.degrees(msg.yaw) % 360.0
             self.yaw_rate = math.degrees(msg.yawspeed)
             self.heading_t = msg.time_boot_ms / 1000.0
-            self.pose_seen = (self.pose_seen[0], time.monotonic())
-        elif kind == "OBSTACLE_DISTANCE" and min(self.pose_seen) > 0.0:  # placed only from a pose heard
+            self.attitude_seen = time.monotonic()
+        elif kind == "OBSTACLE_DISTANCE" and self.pose_seen > 0.0:  # placed only from a pose heard
             self._obstacles(msg)
         elif kind == "MISSION_CURRENT":
             self.current = msg.seq
@@ -373,7 +378,7 @@ class MissionRun:
         """Wait (briefly) for the vehicle's position and attitude as they are now, to plan from there."""
         since = time.monotonic()
         deadline = since + timeout_s
-        while min(self.pose_seen) < since and time.monotonic() < deadline:
+        while self.pose_seen < since and time.monotonic() < deadline:
             self.conn.recv_match(blocking=True, timeout=max(deadline - time.monotonic(), 0.0))
 
     def _position(self, msg: Any) -> None:
@@ -385,7 +390,7 @@ class MissionRun:
         elif self.position is not None:
             self.summary.distance_m += math.hypot(e - self.position[0], n - self.position[1])
         self.position = (e, n)
-        self.pose_seen = (time.monotonic(), self.pose_seen[1])
+        self.position_seen = time.monotonic()
         self.log.position(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0, e, n, self.heading or 0.0)
         self.velocity = (msg.vy / 100.0, msg.vx / 100.0)
         self.position_t = msg.time_boot_ms / 1000.0
@@ -431,7 +436,7 @@ class MissionRun:
         self.known[new[:, 1], new[:, 0]] = True
         self.log.grid(self.known)
         self._inflate_around(new)
-        if not self.done and self._route_blocked():
+        if not self.done and self._blocked_ahead_m() < math.inf:
             self.blocked = True
 
     def _inflate_around(self, cells: np.ndarray) -> None:
@@ -445,19 +450,18 @@ class MissionRun:
         self.inflated[box] |= inflate(self.known[box], self.mission.vehicle.radius_m / self.res)
 
     def _blocked_ahead_m(self) -> float:
-        """Distance along the rest of the route to its first cell blocked (after inflation); inf if none."""
+        """Distance along the rest of the route (from the start of the leg being driven, whose first cell
+        does not count) to its first cell blocked after inflation; inf if none."""
         if self.route is None:
             return math.inf
         first = self.route.marks[max(self.current - 1, 0)] if self.current >= 1 else 0
         rest = self.route.cells[first:]
-        hit = np.flatnonzero(self.inflated[rest[:, 1], rest[:, 0]])
+        hit = np.flatnonzero(self.inflated[rest[1:, 1], rest[1:, 0]])
         if len(hit) == 0:
             return math.inf
-        k = int(hit[0])
-        steps = np.hypot(*np.diff(rest[:k + 1], axis=0).T).sum() * self.res
-        here = self._here()
-        near = int(np.argmin(np.abs(rest[:k + 1] - np.array(here)).sum(axis=1)))  # the rover's place on it
-        return float(steps - np.hypot(*np.diff(rest[:near + 1], axis=0).T).sum() * self.res)
+        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(rest, axis=0).T))]) * self.res
+        here = int(np.argmin(np.abs(rest - np.array(self._here())).sum(axis=1)))  # the rover's place on it
+        return float(along[hit[0] + 1] - along[here])
 
     def _stop_horizon_m(self) -> float:
         """How far the rover goes before a replan takes over: at speed while an upload takes as long as the
@@ -469,13 +473,6 @@ class MissionRun:
         if lost > LOSSY * max(lost + got, 1):
             upload_s = max(upload_s, TIMEOUT_S)
         return speed * upload_s * self.clock_rate + speed ** 2 / (2 * v.accel_m_s2) + v.radius_m
-
-    def _route_blocked(self) -> bool:
-        if self.route is None:
-            return False
-        first = self.route.marks[max(self.current - 1, 0)] if self.current >= 1 else 0
-        rest = self.route.cells[first:]
-        return bool(self.inflated[rest[:, 1], rest[:, 0]][1:].any())
 
     def _replan(self, resume: bool) -> None:
         """Replan and upload; AUTO again after a collision (the vehicle holds), or if the old route ran out

@@ -4,16 +4,17 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from rover_planner.geo import enu_to_geo
 from rover_planner.mission import Mission, parse_mission
 from sitl_stub.link import Impairment, Link
-from sitl_stub.sim import Simulator
+from sitl_stub.sim import RATE_HZ, Requester, Simulator
 
 WALL_MISSION = """
 origin: {lat: -35.363262, lon: 149.165237, alt: 584.0}
@@ -132,3 +133,27 @@ def download(gcs: Any, timeout: float = 30.0) -> list[Any]:
             items[msg.seq] = msg
     gcs.mav.mission_ack_send(1, 1, mavlink.MAV_MISSION_ACCEPTED, 0)
     return [items[s] for s in range(count)]
+
+
+# --- in-process: the simulator stepped directly, in simulated time ----------------------------
+
+GCS = Requester(("127.0.0.1", 9), 255, 190)  # a ground station the in-process stub answers into the void
+
+
+def load(sim: Simulator, items: list[tuple[int, float, float, float, float]]) -> None:
+    """Upload (command, param1, param2, east, north) items after home, in-process."""
+    sim.missions.handle(mavlink.MAVLink_mission_count_message(1, 1, len(items) + 1, 0), GCS)
+    sim.missions.handle(mavlink.MAVLink_mission_item_int_message(1, 1, 0, 0, 16, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0), GCS)
+    for seq, (cmd, p1, p2, e, n) in enumerate(items, start=1):
+        p = enu_to_geo(sim.origin, e, n)
+        frame = mavlink.MAV_FRAME_MISSION if cmd == 178 else mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+        sim.missions.handle(mavlink.MAVLink_mission_item_int_message(
+            1, 1, seq, frame, cmd, 0, 1, p1, p2, 0, 0, round(p.lat * 1e7), round(p.lon * 1e7), 0.0, 0), GCS)
+    assert sim.missions.count == len(items) + 1
+
+
+def run_until(sim: Simulator, done: Callable[[], bool], limit_s: float = 120.0) -> None:
+    """Step the simulator until `done()` or `limit_s` simulated seconds; fails if not done."""
+    while not done() and sim.t < limit_s:
+        sim.step(1.0 / RATE_HZ)
+    assert done(), f"not done after {sim.t:.1f} simulated s"

@@ -6,13 +6,11 @@ import math
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from sitl_harness import wall_mission
+from sitl_harness import GCS, load, run_until, wall_mission
 
 from rover_planner.geo import enu_to_geo
 from sitl_stub.link import Link
-from sitl_stub.sim import AUTO, GUIDED, HOLD, RATE_HZ, Requester, Simulator
-
-GCS = Requester(("127.0.0.1", 9), 255, 190)
+from sitl_stub.sim import AUTO, GUIDED, HOLD, RATE_HZ, Simulator
 
 
 @pytest.fixture
@@ -20,25 +18,6 @@ def sim():
     link = Link("udpin:127.0.0.1:0")
     yield Simulator(wall_mission(), link, speedup=float("inf"))
     link.close()
-
-
-def load(sim, items):
-    """Upload (command, param1, param2, east, north) items after home, in-process."""
-    sim.missions.handle(mavlink.MAVLink_mission_count_message(1, 1, len(items) + 1, 0), GCS)
-    sim.missions.handle(mavlink.MAVLink_mission_item_int_message(1, 1, 0, 0, 16, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0), GCS)
-    for seq, (cmd, p1, p2, e, n) in enumerate(items, start=1):
-        p = enu_to_geo(sim.origin, e, n)
-        frame = mavlink.MAV_FRAME_MISSION if cmd == 178 else mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
-        sim.missions.handle(mavlink.MAVLink_mission_item_int_message(
-            1, 1, seq, frame, cmd, 0, 1, p1, p2, 0, 0, round(p.lat * 1e7), round(p.lon * 1e7), 0.0, 0), GCS)
-    assert sim.missions.count == len(items) + 1
-
-
-def run_until(sim, done, limit_s=120.0):
-    while not done() and sim.t < limit_s:
-        sim.step(1.0 / RATE_HZ)
-    assert done(), f"not done after {sim.t:.1f} simulated s"
-
 
 def test_hold_time_speed_change_and_rtl(sim):
     load(sim, [(178, 0, 1.0, 0, 0), (16, 3.0, 0, 6.0, 5.25), (16, 0, 0, 10.0, 5.25), (20, 0, 0, 0, 0)])

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from rover_planner.driven_route import acceptance_radius_m
 from rover_planner.errors import LinkError, LinkLostError, MissionTransferError, RoverPlannerError
 from rover_planner.geo import GeoPoint, cells_to_geo, geo_to_enu
 from rover_planner.grid import GridMap, inflate
@@ -151,22 +152,24 @@ class MissionRun:
         grid = GridMap(self.known, self.res)
         replan = self.route is not None
         try:
-            cells, marks, metrics, expanded, _ = plan_route(grid, start, self.goals, self.heading, self.settings,
-                                                            self.mission.vehicle)
+            plan = plan_route(grid, start, self.goals, self.heading, self.settings, self.mission.vehicle,
+                              self.position)
         except RoverPlannerError as e:
             self.log.event("error", "error", f"{'replan' if replan else 'plan'} from {start}: {e}")
             raise
         ms = (time.perf_counter() - t0) * 1000.0
         self.summary.planning_ms += ms
         kind = "replan" if replan else "plan"
+        cells, marks, metrics = plan.cells, plan.marks, plan.metrics
+        mended = f", {plan.repaired} legs mended for WP_RADIUS" if plan.repaired else ""
         self.log.event(kind, "info", f"{kind} from {start}: {len(marks) - 1} waypoints, {metrics.length_m:.1f} m, "
-                       f"{metrics.turns} turns, {expanded} expansions in {ms:.1f} ms", planning_ms=ms,
-                       expanded=expanded, length_m=metrics.length_m, turns=metrics.turns, waypoints=len(marks) - 1,
-                       start=list(start))
-        if self.route is not None:
-            # Replanning mid-drive: first back to the centre of the rover's cell, so that the leg to
-            # the next turn runs along the grid the route was planned on, not diagonally past a corner.
-            marks = np.concatenate([[0], marks])
+                       f"{metrics.turns} turns, {plan.expanded} expansions in {ms:.1f} ms{mended}", planning_ms=ms,
+                       expanded=plan.expanded, length_m=metrics.length_m, turns=metrics.turns,
+                       waypoints=len(marks) - 1, start=list(start), legs_mended=plan.repaired,
+                       legs_not_clear=plan.faults)
+        if plan.faults:
+            self.log.event("route_not_clear", "warning", f"{plan.faults} legs of the {kind} from {start} come within "
+                           "the rover's radius of an obstacle as the vehicle drives them", legs=plan.faults)
         self.route = _Route(cells, marks)
         self.log.route(cells, cells[marks])
         points = cells_to_geo(self.mission.origin, cells[marks[1:]], self.res)
@@ -493,7 +496,7 @@ class MissionRun:
             return  # another mission's progress (or a vehicle that does not say)
         complete = getattr(msg, "mission_state", 0) == mavlink.MISSION_STATE_COMPLETE
         last = len(self.route.marks) - 1 if complete else msg.seq - 1
-        radius = self.mission.vehicle.wp_radius_m or self.res / 2
+        radius = acceptance_radius_m(self.mission.vehicle, self.res)
         for seq in range(1, last + 1):
             cell = self.route.cells[self.route.marks[seq]]
             if self.goals and tuple(int(v) for v in cell) == self.goals[0] and self.position is not None and \

@@ -21,6 +21,7 @@ import numpy as np
 
 from rover_planner.amended_astar import AmendedAStar
 from rover_planner.astar import AStar
+from rover_planner.driven_route import DriveModel, drivable_marks
 from rover_planner.errors import MissionError, NoRouteError, PlanningLimitError
 from rover_planner.geo import GeoPoint, cells_to_geo
 from rover_planner.grid import GridMap, inflate
@@ -53,6 +54,22 @@ class Plan:
     waypoints: list[Waypoint]
     expanded: int
     plan_ms: float
+
+
+@dataclass(frozen=True)
+class RoutePlan:
+    """Cells visiting every goal in order; `marks`, the indices of the waypoints among them (the first
+    is where the rover starts); their metrics, expansions, the turn cost used, and how many legs the
+    vehicle could not have driven clear as planned that other waypoints mended (`repaired`) or that
+    nothing near could (`faults`)."""
+
+    cells: np.ndarray
+    marks: np.ndarray
+    metrics: RouteMetrics
+    expanded: int
+    turn_cost_m: float
+    repaired: int
+    faults: int
 
 
 def warm_up() -> None:
@@ -116,9 +133,11 @@ def plan_route(
     start_heading: float | None,
     settings: PlannerSettings,
     vehicle: VehicleSettings,
-) -> tuple[np.ndarray, np.ndarray, RouteMetrics, int, float]:
-    """Cells visiting every goal in order, the indices of the waypoints among them (turning
-    points and goals), their metrics, expansions, and the turn cost used.
+    start_m: tuple[float, float] | None = None,
+) -> RoutePlan:
+    """Plan a route from `start` over `goals`; its waypoints are the turning points and goals, mended
+    where the vehicle, following them, would cut a corner or skip a short leg into an obstacle
+    (driven_route.py). `start_m` is where in its cell the rover stands (default: the centre).
 
     `amended` optimises the whole tour at once (the heading at each goal couples the legs);
     `astar` legs are independent; `paper` carries the heading from leg to leg, as a robot
@@ -168,8 +187,10 @@ def plan_route(
         while i < len(goals) and cell == goals[i]:
             goal_at.append(n)
             i += 1
-    marks = np.union1d(turning_point_indices(route), goal_at)
-    return route, marks, route_metrics(route, grid.resolution, turn_cost_m, start_heading), expanded, turn_cost_m
+    drive = drivable_marks(route, np.union1d(turning_point_indices(route), goal_at), np.array(goal_at),
+                           grid.blocked, grid.resolution, DriveModel.of(vehicle, grid.resolution), start_m)
+    return RoutePlan(route, drive.marks, route_metrics(route, grid.resolution, turn_cost_m, start_heading),
+                     expanded, turn_cost_m, drive.repaired, drive.faults)
 
 
 def plan_mission(
@@ -191,13 +212,12 @@ def plan_mission(
     if settings.heuristic == "manhattan" and settings.connectivity == 8:
         raise MissionError(mission.source, "planner.heuristic", "'manhattan'",
                            "over-estimates on 8-connected grids; use octile or auto")
-    cells, marks, metrics, expanded, tc = plan_route(
-        mission.grid, mission.start, mission.goals, mission.start_heading, settings, mission.vehicle
-    )
-    points = cells[marks]
+    route = plan_route(mission.grid, mission.start, mission.goals, mission.start_heading, settings, mission.vehicle)
+    cells, metrics = route.cells, route.metrics
+    points = cells[route.marks]
     geo = cells_to_geo(mission.origin, points, mission.grid.resolution)
     waypoints = [Waypoint(int(x), int(y), p.lat, p.lon) for (x, y), p in zip(points.tolist(), geo, strict=True)]
-    return Plan(settings.algorithm, settings.connectivity, tc, cells, metrics, waypoints, expanded,
+    return Plan(settings.algorithm, settings.connectivity, route.turn_cost_m, cells, metrics, waypoints, route.expanded,
                 (time.perf_counter() - t0) * 1000.0)
 
 

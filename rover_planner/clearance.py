@@ -1,0 +1,96 @@
+"""Exact clearance between a swept convex shape (a segment, a triangle) and a grid's obstacle cells.
+
+The rover sweeps a straight leg or cuts a corner; what it sweeps clears the obstacles when no
+blocked cell's square comes within the rover's radius of it. Two disjoint convex polygons are
+nearest at a vertex of one of them, so the test is exact, not sampled: a separating-axis test for
+overlap, then vertex-to-square and corner-to-edge distances. Shapes are in metres east/north of
+the map's south-west corner, as cell (x, y) covers [x r, (x + 1) r] x [y r, (y + 1) r]. Compiled
+with numba (as the search is): route mending asks this thousands of times per plan.
+
+Example:
+    >>> import numpy as np
+    >>> blocked = np.zeros((5, 5), dtype=bool)
+    >>> blocked[2, 2] = True  # the square [2, 3] x [2, 3] at 1 m cells
+    >>> clears(np.array([[0.5, 0.5], [4.5, 0.5]]), blocked, 1.0, 1.5)  # passes 1.5 m below it
+    True
+    >>> clears(np.array([[0.5, 0.5], [4.5, 0.5]]), blocked, 1.0, 1.6)
+    False
+    >>> clears(np.array([[0.5, 4.5], [4.5, 4.5], [4.5, 0.5]]), blocked, 1.0, 0.5)  # a triangle over it
+    False
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_EPS = 1e-9  # a gap of exactly the radius clears, as in grid.inflate
+
+
+@njit(cache=True)
+def _segment_distance(px: float, py: float, ax: float, ay: float, bx: float, by: float) -> float:
+    ex, ey = bx - ax, by - ay
+    length2 = ex * ex + ey * ey
+    t = 0.0 if length2 < 1e-18 else min(max(((px - ax) * ex + (py - ay) * ey) / length2, 0.0), 1.0)
+    return math.hypot(px - (ax + t * ex), py - (ay + t * ey))
+
+
+@njit(cache=True)
+def _separated(shape: np.ndarray, edges: int, x0: float, y0: float, x1: float, y1: float) -> bool:
+    """Whether an axis separates the shape from the square [x0, x1] x [y0, y1] (the separating-axis
+    test: the square's axes and the normals of the shape's edges)."""
+    if shape[:, 0].max() < x0 or shape[:, 0].min() > x1 or shape[:, 1].max() < y0 or shape[:, 1].min() > y1:
+        return True
+    n = len(shape)
+    for e in range(edges):
+        nx, ny = shape[e, 1] - shape[(e + 1) % n, 1], shape[(e + 1) % n, 0] - shape[e, 0]
+        lo = hi = shape[0, 0] * nx + shape[0, 1] * ny
+        for v in range(1, n):
+            d = shape[v, 0] * nx + shape[v, 1] * ny
+            lo, hi = min(lo, d), max(hi, d)
+        c0, c1, c2, c3 = x0 * nx + y0 * ny, x1 * nx + y0 * ny, x0 * nx + y1 * ny, x1 * nx + y1 * ny
+        if max(c0, c1, c2, c3) < lo or min(c0, c1, c2, c3) > hi:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _clearance(shape: np.ndarray, blocked: np.ndarray, res: float, reach: float) -> float:
+    h, w = blocked.shape
+    n = len(shape)
+    edges = 0 if n == 1 else 1 if n == 2 else n
+    cx0 = max(math.floor((shape[:, 0].min() - reach) / res), 0)
+    cy0 = max(math.floor((shape[:, 1].min() - reach) / res), 0)
+    cx1 = min(math.floor((shape[:, 0].max() + reach) / res), w - 1)
+    cy1 = min(math.floor((shape[:, 1].max() + reach) / res), h - 1)
+    best = reach
+    for y in range(cy0, cy1 + 1):
+        for x in range(cx0, cx1 + 1):
+            if not blocked[y, x]:
+                continue
+            x0, y0, x1, y1 = x * res, y * res, (x + 1) * res, (y + 1) * res
+            if edges and not _separated(shape, edges, x0, y0, x1, y1):
+                return 0.0
+            for v in range(n):
+                dx = max(x0 - shape[v, 0], 0.0, shape[v, 0] - x1)
+                dy = max(y0 - shape[v, 1], 0.0, shape[v, 1] - y1)
+                best = min(best, math.hypot(dx, dy))
+            for e in range(edges):
+                a, b = shape[e], shape[(e + 1) % n]
+                for px, py in ((x0, y0), (x1, y0), (x0, y1), (x1, y1)):
+                    best = min(best, _segment_distance(px, py, a[0], a[1], b[0], b[1]))
+    return best
+
+
+def clearance(shape: np.ndarray, blocked: np.ndarray, res: float, reach: float) -> float:
+    """Distance from a convex `shape` (vertices in order, metres) to the nearest blocked cell's square;
+    `reach` bounds the search (an obstacle further off counts as `reach`)."""
+    return float(_clearance(np.ascontiguousarray(shape, dtype=np.float64).reshape(-1, 2),
+                            np.asarray(blocked, dtype=np.bool_), float(res), float(reach)))
+
+
+def clears(shape: np.ndarray, blocked: np.ndarray, res: float, radius: float) -> bool:
+    """Whether a convex `shape` keeps at least `radius` metres from every blocked cell."""
+    return clearance(shape, blocked, res, radius + 1.0) >= radius - _EPS

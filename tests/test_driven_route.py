@@ -1,0 +1,122 @@
+"""The route as the vehicle drives it: exact clearance of swept shapes, and waypoints the stub drives clear."""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+from sitl_harness import load, run_until
+
+from rover_planner.clearance import clearance
+from rover_planner.driven_route import DriveModel
+from rover_planner.errors import NoRouteError
+from rover_planner.grid import GridMap
+from rover_planner.mission import PlannerSettings, VehicleSettings, load_mission
+from rover_planner.planner import plan_route
+from rover_planner.route import turning_point_indices
+from sitl_stub.link import Link
+from sitl_stub.sim import AUTO, HOLD, Simulator
+
+WAREHOUSE = Path(__file__).resolve().parent.parent / "missions" / "warehouse.yaml"
+
+coord = st.floats(0.0, 8.0, allow_nan=False)
+
+
+@given(st.lists(st.tuples(coord, coord), min_size=2, max_size=3),
+       st.lists(st.tuples(st.integers(0, 7), st.integers(0, 7)), min_size=1, max_size=6))
+def test_clearance_is_the_nearest_distance_of_the_shape(vertices, obstacles):
+    shape = np.array(vertices)
+    blocked = np.zeros((8, 8), dtype=bool)
+    for x, y in obstacles:
+        blocked[y, x] = True
+    exact = clearance(shape, blocked, 1.0, 20.0)
+    sampled, spacing = sampled_clearance(shape, blocked, 1.0)
+    assert exact <= sampled + 1e-9
+    assert sampled - exact <= spacing + 1e-9
+
+
+def sampled_clearance(shape: np.ndarray, blocked: np.ndarray, res: float) -> tuple[float, float]:
+    """The oracle: the nearest obstacle square to dense samples of the shape (its edges and, for a
+    triangle, its inside), and the sample spacing that bounds its error."""
+    a, b = np.meshgrid(np.linspace(0, 1, 81), np.linspace(0, 1, 81))
+    keep = a + b <= 1.0 if len(shape) == 3 else b == 0
+    c = shape[-1] if len(shape) == 3 else shape[0]
+    samples = shape[0] + a[keep, None] * (shape[1] - shape[0]) + b[keep, None] * (c - shape[0])
+    squares = np.argwhere(blocked)[:, ::-1].astype(float) * res
+    gap = np.maximum(np.maximum(squares[None] - samples[:, None], samples[:, None] - squares[None] - res), 0.0)
+    spacing = max(np.hypot(*(shape[1] - shape[0])), np.hypot(*(c - shape[0]))) / 80
+    return float(np.hypot(gap[..., 0], gap[..., 1]).min()), spacing
+
+
+def test_a_jog_shorter_than_wp_radius_is_driven_clear_by_the_stub():
+    """The soak's collision: south past a pillar, the turning points jog one cell (0.25 m = WP_RADIUS);
+    the stub counts the jog reached at once and cuts from its start to the next turn into the pillar."""
+    mission = load_mission(str(WAREHOUSE))
+    mission = replace(mission, world=mission.grid, start=(89, 113), start_heading=180.0, goals=[(92, 74)])
+    plan = plan_route(mission.grid, mission.start, mission.goals, mission.start_heading, mission.planner,
+                      mission.vehicle)
+    corners = turning_point_indices(plan.cells)
+    legs = np.hypot(*np.diff(plan.cells[corners], axis=0).T) * mission.grid.resolution
+    assert legs.min() <= mission.vehicle.wp_radius_m  # the jog is there
+    assert (plan.repaired, plan.faults) == (1, 0)
+
+    def drive(marks: np.ndarray) -> tuple[int, bool]:
+        link = Link("udpin:127.0.0.1:0")
+        try:
+            sim = Simulator(mission, link, speedup=float("inf"))
+            points = (plan.cells[marks[1:]] + 0.5) * mission.grid.resolution
+            load(sim, [(16, 0.0, 0.0, e, n) for e, n in points])
+            sim.arm(True, False)
+            sim.set_mode(AUTO)
+            run_until(sim, lambda: sim.mode == HOLD, limit_s=200.0)
+            return sim.collisions, sim.mission_complete
+        finally:
+            link.close()
+
+    assert drive(corners) == (1, False)  # the turning points as they were: into the pillar
+    assert drive(plan.marks) == (0, True)
+
+
+@given(st.lists(st.tuples(st.integers(0, 13), st.integers(0, 13)), max_size=30),
+       st.sampled_from([4, 8]), st.sampled_from([0.5, 1.0, 1.5]))
+def test_every_leg_is_longer_than_wp_radius_and_goals_stay(obstacles, connectivity, wp_radius_cells):
+    blocked = np.zeros((14, 14), dtype=bool)
+    for x, y in obstacles:
+        blocked[y, x] = True
+    start, goals = (0, 0), [(13, 13), (0, 13)]
+    for x, y in (start, *goals):
+        blocked[y, x] = False
+    res = 0.5
+    vehicle = VehicleSettings(radius_m=0.2, wp_radius_m=wp_radius_cells * res)
+    try:
+        plan = plan_route(GridMap(blocked, res), start, goals, 0.0, PlannerSettings(connectivity=connectivity),
+                          vehicle)
+    except NoRouteError:
+        return
+    points = (plan.cells[plan.marks] + 0.5) * res
+    on_route = [tuple(c) for c in plan.cells[plan.marks].tolist()]
+    assert np.all(np.diff(plan.marks) > 0)
+    assert all(g in on_route for g in goals) and on_route[-1] == goals[-1]
+    if plan.faults:
+        return
+    # Nothing reported: every leg but one ending the route within WP_RADIUS is long enough to be driven,
+    # and each clears the obstacles by the radius (by the sampling oracle, within its spacing).
+    legs = np.hypot(*np.diff(points, axis=0).T)
+    assert (legs[:-1] > DriveModel.of(vehicle, res).wp_radius_m).all()
+    for a, b in itertools.pairwise(points):
+        if blocked.any() and np.hypot(*(b - a)) > 0:
+            sampled, spacing = sampled_clearance(np.array([a, b]), blocked, res)
+            assert sampled >= vehicle.radius_m - spacing - 1e-9
+
+
+def test_plain_turning_points_when_nothing_is_cut():
+    """Half-cell WP_RADIUS, pivots at every 90-degree turn: the paper's turning points are what is driven."""
+    blocked = np.zeros((10, 10), dtype=bool)
+    blocked[2:8, 4] = True
+    plan = plan_route(GridMap(blocked, 1.0), (0, 5), [(9, 5)], 90.0, PlannerSettings(), VehicleSettings(0.4))
+    assert plan.marks.tolist() == turning_point_indices(plan.cells).tolist()
+    assert (plan.repaired, plan.faults) == (0, 0)

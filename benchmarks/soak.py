@@ -6,7 +6,7 @@ another exactly as `run` drives a mission (lidar, replans, uploads), recording b
 sides to MCAP, until `--hours` of simulated time have passed. It reports goals reached,
 collisions, failed uploads, replans, peak memory, and the frames the planner sent and
 received against the frames its log holds, and writes them to docs/reliability.md
-with `--write`.
+with `--write` (replacing the figures; the notes under them, from the first `##` heading, stay).
 
     python benchmarks/soak.py [--hours 2] [--speedup 25] [--loss 0.1] [--seed 1] [--write] [--logs DIR]
 """
@@ -14,6 +14,7 @@ with `--write`.
 from __future__ import annotations
 
 import argparse
+import json
 import random
 import resource
 import sys
@@ -27,6 +28,7 @@ import numpy as np
 from rover_planner.errors import MissionTransferError, NoRouteError, RoverPlannerError
 from rover_planner.log_analysis import analyse
 from rover_planner.log_reader import LogReader, is_raw
+from rover_planner.log_topics import EVENTS_TOPIC
 from rover_planner.mission import load_mission
 from rover_planner.mission_runner import MissionRun
 from rover_planner.planner import planning_grid, warm_up
@@ -100,9 +102,14 @@ def soak(hours: float, speedup: float, loss: float, seed: int, logs: Path) -> di
     figures["peak_rss_mib_planner"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
     figures["peak_rss_mib_stub"] = round(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024, 1)
     raw = {"in": 0, "out": 0}
-    for ch, _ in LogReader(logs / "planner.mcap").messages():
+    figures["legs_mended"] = figures["legs_not_clear"] = 0
+    for ch, msg in LogReader(logs / "planner.mcap").messages():
         if is_raw(ch):
             raw[ch.metadata["direction"]] += 1
+        elif ch.topic == EVENTS_TOPIC:
+            event = json.loads(msg.data)
+            figures["legs_mended"] += event.get("legs_mended", 0)
+            figures["legs_not_clear"] += event.get("legs_not_clear", 0)
     figures["recorded_out"], figures["recorded_in"] = raw["out"], raw["in"]
     a = analyse(logs / "planner.mcap")
     figures["link_loss_seen"] = f"{100 * max((q.loss for q in a.links), default=0.0):.1f}%"
@@ -128,6 +135,8 @@ planner driving as `run` does, both sides recorded to MCAP.
 | collisions | {f['collisions']} | 0: {ok(f['collisions'] == 0)} |
 | failed uploads | {f['failed_uploads']} of {f['uploads']} | 0: {ok(f['failed_uploads'] == 0)} |
 | replans | {f['replans']} | |
+| legs re-chosen so the vehicle drives them clear (WP_RADIUS, cut corners) / left not clear | \
+{f['legs_mended']} / {f['legs_not_clear']} | |
 | packet loss seen in the log | {f['link_loss_seen']} | |
 | peak memory (RSS) | planner {f['peak_rss_mib_planner']} MiB, stub {f['peak_rss_mib_stub']} MiB | |
 | frames sent / recorded as sent | {f['sent']} / {f['recorded_out']} | equal: {ok(f['sent'] == f['recorded_out'])} |
@@ -151,7 +160,10 @@ def main() -> None:
     text = report(figures, args)
     print(text)
     if args.write:
-        (REPO / "docs" / "reliability.md").write_text(text)
+        # The figures are replaced; what was written by hand under them (from the first heading on) stays.
+        doc = REPO / "docs" / "reliability.md"
+        kept = doc.read_text() if doc.exists() else ""
+        doc.write_text(text + (kept[kept.index("\n## "):] if "\n## " in kept else ""))
 
 
 if __name__ == "__main__":

@@ -21,8 +21,8 @@ Example (1 m cells, WP_RADIUS 1.5 m: the one-cell jog at x 2 -> 3 cannot be driv
     >>> blocked = np.zeros((4, 8), dtype=bool)
     >>> model = DriveModel(radius_m=0.3, wp_radius_m=1.5, pivot_angle_deg=60.0, rejoin_m=3.0)
     >>> fix = drivable_marks(cells, np.array([0, 2, 3, 7]), np.array([7]), blocked, 1.0, model)
-    >>> fix.marks.tolist(), fix.repaired, fix.faults
-    ([0, 3, 7], 1, 0)
+    >>> fix.marks.tolist(), fix.repaired, fix.faults, fix.intrusion_m
+    ([0, 3, 7], 1, 0, 0.0)
 """
 
 from __future__ import annotations
@@ -37,7 +37,8 @@ from rover_planner.mission import VehicleSettings
 
 _EPS = 1e-9
 WINDOW_CELLS = 6  # route cells either side of a turning point that may stand in for it
-WIDENINGS = ((0, 1), (1, 1), (1, 2), (2, 2), (3, 3))  # (waypoints back, turning points ahead) to re-choose
+# (waypoints back, turning points ahead) re-chosen around a fault, tried in turn until one drives clear
+WIDENINGS = ((0, 1), (1, 1), (0, 2), (1, 2), (2, 2), (2, 3), (3, 3))
 
 
 @dataclass(frozen=True)
@@ -67,11 +68,13 @@ def acceptance_radius_m(vehicle: VehicleSettings, resolution: float) -> float:
 class DrivableMarks:
     """Waypoint indices into the route (the first is where the rover starts, not uploaded), how many
     faults were mended by choosing other cells, and how many legs still come within the rover's radius
-    of an obstacle (or, with nothing near drivable, keep a waypoint the vehicle will pass over)."""
+    of an obstacle (or, with nothing near drivable, keep a waypoint the vehicle will pass over), and
+    how deep."""
 
     marks: np.ndarray
     repaired: int
     faults: int
+    intrusion_m: float  # the deepest a leg left not clear comes inside the radius (inf: a leg passed over)
 
 
 class _Walk:
@@ -158,6 +161,7 @@ def drivable_marks(
     targets = [int(m) + 1 for m in marks[1:]]
     out: list[int] = [0]
     repaired = faults = 0
+    worst_m = 0.0
     k = 0
     while k < len(targets):
         before = out[-2] if len(out) > 1 else None
@@ -168,11 +172,13 @@ def drivable_marks(
         # Re-choose the waypoints around the fault, wider and wider until one drives clear; if none
         # does, the least intrusion found (the original waypoint if nothing near can be driven at all).
         found: tuple[float, int, list[int], int] | None = None
+        tried = set()
         for back, ahead in WIDENINGS:
-            lo_at = len(out) - 1 - back
-            if lo_at < 0 or any(n in walk.mandatory for n in out[lo_at + 1 :]):
-                continue
+            lo_at = max(len(out) - 1 - back, 0)
             hi_k = min(k + ahead - 1, len(targets) - 1)
+            if (lo_at, hi_k) in tried or any(n in walk.mandatory for n in out[lo_at + 1 :]):
+                continue
+            tried.add((lo_at, hi_k))
             around = [out[lo_at], *out[lo_at + 1 :], *targets[k : hi_k + 1]]
             near = [n + d for n in around for d in range(-WINDOW_CELLS, WINDOW_CELLS + 1) if n + d >= 1]
             chosen = walk.choose(out[lo_at - 1] if lo_at > 0 else None, out[lo_at], targets[hi_k], near)
@@ -184,10 +190,12 @@ def drivable_marks(
             out.append(targets[k])
             k += 1
             faults += 1
+            worst_m = math.inf
             continue
         worst, lo_at, path, hi_k = found
         out = out[: lo_at + 1] + path
         k = hi_k + 1
         repaired += 1
         faults += worst > 0.0
-    return DrivableMarks(np.array([n - 1 if n else 0 for n in out], dtype=np.int64), repaired, faults)
+        worst_m = max(worst_m, worst)
+    return DrivableMarks(np.array([n - 1 if n else 0 for n in out], dtype=np.int64), repaired, faults, worst_m)

@@ -168,8 +168,11 @@ class MissionRun:
                        waypoints=len(marks) - 1, start=list(start), legs_mended=plan.repaired,
                        legs_not_clear=plan.faults)
         if plan.faults:
-            self.log.event("route_not_clear", "warning", f"{plan.faults} legs of the {kind} from {start} come within "
-                           "the rover's radius of an obstacle as the vehicle drives them", legs=plan.faults)
+            depth = "a waypoint it will pass over" if math.isinf(plan.intrusion_m) else \
+                f"{plan.intrusion_m * 100:.0f} cm inside its radius at worst"
+            self.log.event("route_not_clear", "warning", f"{plan.faults} leg(s) of the {kind} from {start} come near "
+                           f"an obstacle as the vehicle drives them: {depth}", legs=plan.faults,
+                           intrusion_m=None if math.isinf(plan.intrusion_m) else plan.intrusion_m)
         self.route = _Route(cells, marks)
         self.log.route(cells, cells[marks])
         points = cells_to_geo(self.mission.origin, cells[marks[1:]], self.res)

@@ -61,7 +61,7 @@ class RoutePlan:
     """Cells visiting every goal in order; `marks`, the indices of the waypoints among them (the first
     is where the rover starts); their metrics, expansions, the turn cost used, and how many legs the
     vehicle could not have driven clear as planned that other waypoints mended (`repaired`) or that
-    nothing near could (`faults`)."""
+    nothing near could (`faults`, coming `intrusion_m` inside the rover's radius at worst)."""
 
     cells: np.ndarray
     marks: np.ndarray
@@ -70,6 +70,7 @@ class RoutePlan:
     turn_cost_m: float
     repaired: int
     faults: int
+    intrusion_m: float
 
 
 def warm_up() -> None:
@@ -190,7 +191,7 @@ def plan_route(
     drive = drivable_marks(route, np.union1d(turning_point_indices(route), goal_at), np.array(goal_at),
                            grid.blocked, grid.resolution, DriveModel.of(vehicle, grid.resolution), start_m)
     return RoutePlan(route, drive.marks, route_metrics(route, grid.resolution, turn_cost_m, start_heading),
-                     expanded, turn_cost_m, drive.repaired, drive.faults)
+                     expanded, turn_cost_m, drive.repaired, drive.faults, drive.intrusion_m)
 
 
 def plan_mission(

@@ -1,7 +1,8 @@
 """`rover-planner serve`: the planner beside a ground station, between it and the vehicle.
 
 Every MAVLink frame is routed unchanged both ways (the bytes as they came, so the GCS
-sees the vehicle as usual), except a go-to: MAV_CMD_DO_REPOSITION (COMMAND_INT or
+sees the vehicle as usual; one addressed to a ground station only to the link it was
+seen on, as MAVLink routing has it), except a go-to: MAV_CMD_DO_REPOSITION (COMMAND_INT or
 COMMAND_LONG) or SET_POSITION_TARGET_GLOBAL_INT. For those the service plans a route on
 its map from the rover's position to that point, uploads it as the mission, switches
 to AUTO, tells the GCS with STATUSTEXT ("route: 12 waypoints, 3 turns, 41.2 m") and
@@ -12,7 +13,11 @@ to it are told apart from the GCS's and not forwarded.
 
 Each link gets at most BATCH messages per turn of the loop, and a ground station at most
 PEER_RATE a second (the rest is dropped, not forwarded, and reported once), so a flood
-from one station neither starves the vehicle link nor reaches the vehicle.
+from one station neither starves the vehicle link nor reaches the vehicle. The ground
+stations are served whatever the vehicle link waits for: a go-to's upload (or a
+replan's) polls them from the vehicle link's hooks, so their heartbeats still reach the
+vehicle (no GCS failsafe in a long lossy upload); a go-to arriving meanwhile waits
+until the one in hand is done.
 """
 
 from __future__ import annotations
@@ -64,6 +69,12 @@ class PlannerService:
             for i, (url, g) in enumerate(zip(gcs_urls, self.gcs, strict=True)):
                 log.recorder.attach(g, f"gcs{i}", url, remote="gcs")
         self.vehicle_conn.message_hooks.append(self._to_gcs)
+        self.gotos: list[Any] = []  # go-to requests, handled by the loop one at a time
+        # MAVLink routing: a frame addressed to a system goes only to the GCS link it was last seen on
+        # (broadcasts, and systems not seen yet, to all), so one station's replies do not flood the others.
+        self.seen_on: dict[int, int] = {}
+        self._serving = False  # reading the GCS links (never re-entered from a hook)
+        self._served = 0.0  # when the GCS links were last read from a hook
         self.vehicle: Vehicle = wait_vehicle(self.vehicle_conn, wait_s)
         request_message(self.vehicle_conn, self.vehicle, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
         self.as_vehicle = mavlink.MAVLink(None, srcSystem=self.vehicle.sysid, srcComponent=self.vehicle.compid)
@@ -73,6 +84,9 @@ class PlannerService:
         self.follower = MissionRun(self.vehicle_conn, self.vehicle, replace(mission, goals=[]), mission.planner,
                                    known_grid(mission, known), show=lambda text: None, log=log)
         log.grid(self.follower.known, now=True)
+        # While an upload or a command waits on the vehicle link, the ground stations are read from its hooks.
+        self.vehicle_conn.message_hooks.append(lambda conn, msg: self._serve_gcs_meanwhile())
+        self.vehicle_conn.idle_hooks.append(lambda conn: self._serve_gcs_meanwhile())
         self.stopped = False
 
     def _to_gcs(self, conn: Any, msg: Any) -> None:
@@ -83,7 +97,8 @@ class PlannerService:
                 0, conn.mav.srcSystem):
             return
         data = msg.get_msgbuf()
-        for g in self.gcs:
+        link = self.seen_on.get(getattr(msg, "target_system", 0) or -1)
+        for g in self.gcs if link is None else [self.gcs[link]]:
             g.write(data)
 
     def _say(self, msg: Any) -> None:
@@ -98,13 +113,29 @@ class PlannerService:
 
     def run(self) -> None:
         """Route and plan until `stop()`."""
+        self._served = math.inf  # in the loop itself the GCS links get their own turn
         while not self.stopped:
             busy = False
             for _ in range(BATCH):
                 if self.vehicle_conn.recv_msg() is None:  # each is observed by the follower's message hook
                     break
                 busy = True
+            self._served = 0.0
             self.follower.act()
+            while self.gotos:
+                self._goto(self.gotos.pop(0))
+            self._served = math.inf
+            busy |= self._serve_gcs()
+            if not busy:
+                time.sleep(0.002)
+
+    def _serve_gcs(self) -> bool:
+        """Read each GCS link (BATCH messages at most) and route what came; whether anything did."""
+        if self._serving:
+            return False
+        self._serving = True
+        busy = False
+        try:
             for i, g in enumerate(self.gcs):
                 for _ in range(BATCH):
                     msg = g.recv_msg()
@@ -112,12 +143,21 @@ class PlannerService:
                         break
                     busy = True
                     if self.limit.allow(i):
+                        self.seen_on[msg.get_srcSystem()] = i
                         self._from_gcs(msg)
             while self.limit.new_offenders:
                 self._status((mavlink.MAV_SEVERITY_WARNING,
                               f"flood on gcs link {self.limit.new_offenders.pop(0)}: frames dropped"))
-            if not busy:
-                time.sleep(0.002)
+        finally:
+            self._serving = False
+        return busy
+
+    def _serve_gcs_meanwhile(self) -> None:
+        """From the vehicle link's hooks, while an upload or command waits: the GCS links every 10 ms."""
+        now = time.monotonic()
+        if now - self._served >= 0.01:
+            self._served = now
+            self._serve_gcs()
 
     def _from_gcs(self, msg: Any) -> None:
         kind = msg.get_type()
@@ -132,18 +172,24 @@ class PlannerService:
             return  # (still recorded: the recorder's hook saw it arrive)
         target = getattr(msg, "target_system", 0)
         for_vehicle = target in (0, self.vehicle.sysid)
-        if for_vehicle and kind in ("COMMAND_INT", "COMMAND_LONG") and msg.command in GOTO_COMMANDS:
-            lat, lon = (msg.x / 1e7, msg.y / 1e7) if kind == "COMMAND_INT" else (msg.param5, msg.param6)
-            result, text = self.goto(lat, lon)
-            # The ACK first, as the vehicle would answer, then what was planned.
-            self._say(mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0, msg.get_srcSystem(),
-                                                          msg.get_srcComponent()))
-            self._status(text)
-            return
-        if for_vehicle and kind == "SET_POSITION_TARGET_GLOBAL_INT":
-            self._status(self.goto(msg.lat_int / 1e7, msg.lon_int / 1e7)[1])
+        if for_vehicle and (kind == "SET_POSITION_TARGET_GLOBAL_INT" or (
+                kind in ("COMMAND_INT", "COMMAND_LONG") and msg.command in GOTO_COMMANDS)):
+            self.gotos.append(msg)
             return
         self._to_vehicle(msg)
+
+    def _goto(self, msg: Any) -> None:
+        """Plan, upload and answer one go-to request."""
+        kind = msg.get_type()
+        if kind == "SET_POSITION_TARGET_GLOBAL_INT":
+            self._status(self.goto(msg.lat_int / 1e7, msg.lon_int / 1e7)[1])
+            return
+        lat, lon = (msg.x / 1e7, msg.y / 1e7) if kind == "COMMAND_INT" else (msg.param5, msg.param6)
+        result, text = self.goto(lat, lon)
+        # The ACK first, as the vehicle would answer, then what was planned.
+        self._say(mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0, msg.get_srcSystem(),
+                                                      msg.get_srcComponent()))
+        self._status(text)
 
     def _to_vehicle(self, msg: Any) -> None:
         """Forward a GCS frame: as it came, or, to a vehicle that wants signed frames, signed anew in the

@@ -28,6 +28,27 @@ vehicle: {radius_m: 0.3, speed_m_s: 2.0, accel_m_s2: 1.0, pivot_rate_deg_s: 60, 
 """
 
 
+# A flooder, run as `python -c FLOODER PORT SECONDS`: MISSION_REQUEST_INT and PARAM_REQUEST_LIST as fast
+# as one process can send them to 127.0.0.1:PORT; prints how many it sent.
+FLOODER = """
+import socket, sys, time
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+mav = mavlink.MAVLink(None, srcSystem=66, srcComponent=190)
+frames = [mavlink.MAVLink_mission_request_int_message(1, 1, 0, 0).pack(mav),
+          mavlink.MAVLink_param_request_list_message(1, 1).pack(mav)]
+sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+end, sent = time.monotonic() + float(sys.argv[2]), 0
+while time.monotonic() < end:
+    for _ in range(100):
+        try:
+            sock.sendto(frames[sent % 2], ("127.0.0.1", int(sys.argv[1])))
+        except OSError:
+            pass
+        sent += 1
+print(sent)
+"""
+
+
 def wall_mission() -> Mission:
     """A 20 m x 10 m field with a hidden wall at x = 15 m; the rover starts at (2.25, 5.25) facing east."""
     return parse_mission(WALL_MISSION, "wall.yaml")

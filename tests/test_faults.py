@@ -10,7 +10,7 @@ import time
 
 import pytest
 from conftest import MISSIONS
-from sitl_harness import simulator_thread, wall_mission
+from sitl_harness import FLOODER, simulator_thread, wall_mission
 
 from rover_planner.log_reader import LogReader
 from sitl_stub.link import Impairment
@@ -120,25 +120,6 @@ def test_a_collision_marks_what_the_rover_ran_into():
     run._bumped()
     assert [tuple(c) for c in zip(*run.known.nonzero()[::-1], strict=True)] == [(3, 2)]
     assert run.inflated[2, 3] and not run.known[2, 2]  # never the rover's own cell
-
-
-FLOODER = """
-import socket, sys, time
-from pymavlink.dialects.v20 import ardupilotmega as mavlink
-mav = mavlink.MAVLink(None, srcSystem=66, srcComponent=190)
-frames = [mavlink.MAVLink_mission_request_int_message(1, 1, 0, 0).pack(mav),
-          mavlink.MAVLink_param_request_list_message(1, 1).pack(mav)]
-sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-end, sent = time.monotonic() + float(sys.argv[2]), 0
-while time.monotonic() < end:
-    for _ in range(100):
-        try:
-            sock.sendto(frames[sent % 2], ("127.0.0.1", int(sys.argv[1])))
-        except OSError:
-            pass
-        sent += 1
-print(sent)
-"""
 
 
 def test_a_flood_of_requests_does_not_starve_the_vehicle():

@@ -57,7 +57,8 @@ def _separated(shape: np.ndarray, edges: int, x0: float, y0: float, x1: float, y
 
 
 @njit(cache=True)
-def _clearance(shape: np.ndarray, blocked: np.ndarray, res: float, reach: float) -> float:
+def shape_clearance(shape: np.ndarray, blocked: np.ndarray, res: float, reach: float) -> float:
+    """`clearance` compiled, for other kernels: `shape` a float64 (n, 2) array, `blocked` bool."""
     h, w = blocked.shape
     n = len(shape)
     edges = 0 if n == 1 else 1 if n == 2 else n
@@ -87,7 +88,7 @@ def _clearance(shape: np.ndarray, blocked: np.ndarray, res: float, reach: float)
 def clearance(shape: np.ndarray, blocked: np.ndarray, res: float, reach: float) -> float:
     """Distance from a convex `shape` (vertices in order, metres) to the nearest blocked cell's square;
     `reach` bounds the search (an obstacle further off counts as `reach`)."""
-    return float(_clearance(np.ascontiguousarray(shape, dtype=np.float64).reshape(-1, 2),
+    return float(shape_clearance(np.ascontiguousarray(shape, dtype=np.float64).reshape(-1, 2),
                             np.asarray(blocked, dtype=np.bool_), float(res), float(reach)))
 
 

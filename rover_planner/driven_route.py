@@ -3,7 +3,8 @@
 ArduPilot Rover (and the bundled stub) counts a waypoint reached inside WP_RADIUS. Before a turn
 sharper than WP_PIVOT_ANGLE it stops at the waypoint and pivots; at a gentler turn it leaves for
 the next leg as soon as it is within WP_RADIUS, cutting the corner inside the triangle of where it
-turned off, the waypoint and where it is back on the next leg. A waypoint within WP_RADIUS of where the rover stands
+turned off, the waypoint and where it is back on the next leg (and a little outside it:
+CORNER_SLACK). A waypoint within WP_RADIUS of where the rover stands
 is passed over at once, and the rover heads for the next one from where it is. So the route's
 cells all clearing the obstacles is not enough: a one-cell jog shorter than WP_RADIUS beside a
 pillar is skipped, and the rover cuts from the jog's start to the next turn past the pillar.
@@ -31,11 +32,17 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-from rover_planner.clearance import clearance
+from rover_planner.clearance import shape_clearance
 from rover_planner.mission import VehicleSettings
 
 _EPS = 1e-9
+# A corner cut is a curve, not the triangle: steering for a lookahead point on the next leg, the
+# rover overshoots it. Driven in the bundled simulator at 1.5 m/s (lookahead 0.75 m), it strayed up
+# to 0.009 / 0.028 / 0.05 / 0.086 / 0.151 m outside the triangle at 5 / 15 / 27 / 45 / 59 degrees;
+# a quarter of the lookahead times the sine of the turn bounds all of these.
+CORNER_SLACK = 0.25
 WINDOW_CELLS = 6  # route cells either side of a turning point that may stand in for it
 # (waypoints back, turning points ahead) re-chosen around a fault, tried in turn until one drives clear
 WIDENINGS = ((0, 1), (1, 1), (0, 2), (1, 2), (2, 2), (2, 3), (3, 3))
@@ -66,15 +73,81 @@ def acceptance_radius_m(vehicle: VehicleSettings, resolution: float) -> float:
 
 @dataclass(frozen=True)
 class DrivableMarks:
-    """Waypoint indices into the route (the first is where the rover starts, not uploaded), how many
-    faults were mended by choosing other cells, and how many legs still come within the rover's radius
-    of an obstacle (or, with nothing near drivable, keep a waypoint the vehicle will pass over), and
-    how deep."""
+    """Waypoint indices into the route (the first is where the rover starts, not uploaded); how many
+    times waypoints were re-chosen around a fault (`repaired`); the faults left, legs still within the
+    rover's radius of an obstacle or, with nothing near drivable, to a waypoint the vehicle will pass
+    over (`faulty`); and how deep the worst goes."""
 
     marks: np.ndarray
     repaired: int
-    faults: int
-    intrusion_m: float  # the deepest a leg left not clear comes inside the radius (inf: a leg passed over)
+    faulty: list[tuple[int, int]]  # legs left not clear, as (from, to) route indices
+    intrusion_m: float  # the deepest one comes inside the radius (inf: a waypoint passed over)
+
+    @property
+    def faults(self) -> int:
+        return len(self.faulty)
+
+
+@njit(cache=True)
+def _intrusion(points: np.ndarray, before: int, at: int, to: int, blocked: np.ndarray, res: float,
+               radius: float, wp_radius: float, pivot_deg: float, rejoin_m: float) -> float:
+    """How far (metres) what the rover sweeps from node `at` to node `to`, having come from `before`
+    (-1: it starts at `at`, stopped), comes inside its radius of an obstacle: the leg, and the corner it
+    cuts at `at` with CORNER_SLACK; infinite when `to` is too near to be driven to (unless it is the
+    last node: the route's end, reached already)."""
+    px, py, qx, qy = points[at, 0], points[at, 1], points[to, 0], points[to, 1]
+    out_len = math.hypot(qx - px, qy - py)
+    if out_len <= wp_radius:
+        return 0.0 if to == len(points) - 1 else math.inf
+    shape = np.empty((2, 2))
+    shape[0, 0], shape[0, 1], shape[1, 0], shape[1, 1] = px, py, qx, qy
+    gap = radius - shape_clearance(shape, blocked, res, radius)
+    if before >= 0:
+        bx, by = px - points[before, 0], py - points[before, 1]
+        back_len = math.hypot(bx, by)
+        ox, oy = qx - px, qy - py
+        sin_turn = abs(bx * oy - by * ox) / (back_len * out_len)
+        turn = math.degrees(math.atan2(sin_turn, (bx * ox + by * oy) / (back_len * out_len)))
+        if 1e-6 <= turn <= pivot_deg:  # not a pivot: the corner is cut
+            off, on = min(wp_radius, back_len) / back_len, min(rejoin_m, out_len) / out_len
+            corner = np.empty((3, 2))
+            corner[0, 0], corner[0, 1] = px - bx * off, py - by * off
+            corner[1, 0], corner[1, 1] = px, py
+            corner[2, 0], corner[2, 1] = px + ox * on, py + oy * on
+            need = radius + CORNER_SLACK * rejoin_m * sin_turn
+            gap = max(gap, need - shape_clearance(corner, blocked, res, need))
+    return gap if gap > _EPS else 0.0
+
+
+@njit(cache=True)
+def _choose(points: np.ndarray, nodes: np.ndarray, mandatory: np.ndarray, before: int, blocked: np.ndarray,
+            res: float, radius: float, wp_radius: float, pivot_deg: float, rejoin_m: float) -> tuple[np.ndarray, float]:
+    """From nodes[0] to nodes[-1] through some of `nodes` (increasing): the least intrusion (the worst
+    leg's), then the fewest waypoints, then the shortest drive; no `mandatory` node passed over.
+    Returns, for each node, the index in `nodes` of the one before it (-1: none; -2 for the last:
+    not reachable at all) and the worst intrusion."""
+    m = len(nodes)
+    worst = np.full(m, math.inf)
+    count = np.zeros(m, dtype=np.int64)
+    length = np.zeros(m)
+    came = np.full(m, -2, dtype=np.int64)
+    worst[0], came[0] = 0.0, -1
+    for k in range(1, m):
+        j = nodes[k]
+        for t in range(k - 1, -1, -1):
+            if came[t] != -2:
+                i = nodes[t]
+                b = before if t == 0 else nodes[came[t]]
+                w = max(worst[t], _intrusion(points, b, i, j, blocked, res, radius, wp_radius, pivot_deg, rejoin_m))
+                if w < math.inf:
+                    c = count[t] + 1
+                    d = length[t] + math.hypot(points[j, 0] - points[i, 0], points[j, 1] - points[i, 1])
+                    if came[k] == -2 or w < worst[k] or (w == worst[k] and (c < count[k] or (
+                            c == count[k] and d < length[k]))):
+                        worst[k], count[k], length[k], came[k] = w, c, d, t
+            if mandatory[t] and t != 0:
+                break  # no leg may pass over a goal
+    return came, worst[m - 1]
 
 
 class _Walk:
@@ -82,61 +155,28 @@ class _Walk:
 
     def __init__(self, points: np.ndarray, mandatory: set[int], blocked: np.ndarray, res: float,
                  model: DriveModel) -> None:
-        self.points, self.mandatory, self.blocked, self.res, self.model = points, mandatory, blocked, res, model
-
-    def swept(self, before: int | None, at: int, to: int) -> list[np.ndarray] | None:
-        """What the rover sweeps from node `at` to node `to` having come from `before` (None: it starts
-        at `at`, stopped): the leg, and the corner it cuts at `at`; None when `to` is too near to be
-        driven to."""
-        p, q = self.points[at], self.points[to]
-        if math.dist(p, q) <= self.model.wp_radius_m:
-            return None
-        leg = np.array([p, q])
-        if before is None:
-            return [leg]
-        back, out = p - self.points[before], q - p
-        turn = math.degrees(abs(math.atan2(back[0] * out[1] - back[1] * out[0], float(back @ out))))
-        if turn > self.model.pivot_angle_deg or turn < 1e-6:
-            return [leg]  # stops and pivots at `at` (or drives straight through it)
-        turn_off = p - back / np.hypot(*back) * min(self.model.wp_radius_m, float(np.hypot(*back)))
-        rejoin = p + out / np.hypot(*out) * min(self.model.rejoin_m, float(np.hypot(*out)))
-        return [leg, np.array([turn_off, p, rejoin])]
+        self.points, self.mandatory, self.res, self.model = points, mandatory, res, model
+        self.blocked = np.ascontiguousarray(blocked, dtype=np.bool_)
+        self.shape = (res, model.radius_m, model.wp_radius_m, model.pivot_angle_deg, model.rejoin_m)
 
     def intrusion(self, before: int | None, at: int, to: int) -> float:
-        """How far (metres) what the rover sweeps from `at` to `to` comes inside its radius of an obstacle;
-        infinite when `to` is too near to be driven to (unless it ends the route: reached already)."""
-        shapes = self.swept(before, at, to)
-        if shapes is None:
-            return 0.0 if to == len(self.points) - 1 else math.inf
-        radius = self.model.radius_m
-        gap = radius - min(clearance(shape, self.blocked, self.res, radius) for shape in shapes)
-        return gap if gap > _EPS else 0.0
+        """How far what the rover sweeps from node `at` to node `to` comes inside its radius (see _intrusion)."""
+        return float(_intrusion(self.points, -1 if before is None else before, at, to, self.blocked, *self.shape))
 
     def choose(self, before: int | None, lo: int, hi: int, near: list[int]) -> tuple[list[int], float] | None:
-        """From node `lo` to node `hi` among `near`: the least intrusion (the worst leg's), then the fewest
-        waypoints, then the shortest drive; no mandatory node passed over. None when no leg sequence
-        can be driven at all."""
-        nodes = sorted({n for n in near if lo < n < hi} | {n for n in self.mandatory if lo < n < hi} | {hi})
-        best: dict[int, tuple[float, int, float]] = {lo: (0.0, 0, 0.0)}
-        came: dict[int, int | None] = {lo: before}
-        order = [lo, *nodes]
-        for k, j in enumerate(order[1:], start=1):
-            for i in reversed(order[:k]):
-                if i in best:
-                    worst = max(best[i][0], self.intrusion(came[i], i, j))
-                    if worst < math.inf:
-                        cost = (worst, best[i][1] + 1, best[i][2] + math.dist(self.points[i], self.points[j]))
-                        if j not in best or cost < best[j]:
-                            best[j], came[j] = cost, i
-                if i in self.mandatory and i != lo:
-                    break  # no leg may pass over a goal
-        if hi not in best:
+        """Waypoints from node `lo` to node `hi` among `near` (see _choose); None when none can be driven."""
+        nodes = np.array(sorted({lo, hi} | {n for n in near if lo < n < hi} | {n for n in self.mandatory
+                                                                                 if lo < n < hi}), dtype=np.int64)
+        mandatory = np.array([n in self.mandatory for n in nodes.tolist()], dtype=np.bool_)
+        came, worst = _choose(self.points, nodes, mandatory, -1 if before is None else before, self.blocked,
+                              *self.shape)
+        if came[-1] == -2:
             return None
-        path, n = [], hi
-        while n != lo:
-            path.append(n)
-            n = came[n]  # type: ignore[assignment]
-        return path[::-1], best[hi][0]
+        path, t = [], len(nodes) - 1
+        while t > 0:
+            path.append(int(nodes[t]))
+            t = int(came[t])
+        return path[::-1], float(worst)
 
 
 def drivable_marks(
@@ -160,8 +200,7 @@ def drivable_marks(
     walk = _Walk(np.vstack([here, centres]), {int(g) + 1 for g in goal_at}, blocked, res, model)
     targets = [int(m) + 1 for m in marks[1:]]
     out: list[int] = [0]
-    repaired = faults = 0
-    worst_m = 0.0
+    repaired = 0
     k = 0
     while k < len(targets):
         before = out[-2] if len(out) > 1 else None
@@ -187,15 +226,17 @@ def drivable_marks(
                 if chosen[1] == 0.0:
                     break
         if found is None:
-            out.append(targets[k])
+            out.append(targets[k])  # nothing near can be driven at all: the vehicle will pass over it
             k += 1
-            faults += 1
-            worst_m = math.inf
             continue
-        worst, lo_at, path, hi_k = found
+        _, lo_at, path, hi_k = found
         out = out[: lo_at + 1] + path
         k = hi_k + 1
         repaired += 1
-        faults += worst > 0.0
-        worst_m = max(worst_m, worst)
-    return DrivableMarks(np.array([n - 1 if n else 0 for n in out], dtype=np.int64), repaired, faults, worst_m)
+    faulty, worst_m = [], 0.0
+    for i in range(1, len(out)):
+        depth = walk.intrusion(out[i - 2] if i > 1 else None, out[i - 1], out[i])
+        if depth > 0.0:
+            faulty.append((max(out[i - 1] - 1, 0), out[i] - 1))
+            worst_m = max(worst_m, depth)
+    return DrivableMarks(np.array([n - 1 if n else 0 for n in out], dtype=np.int64), repaired, faulty, worst_m)

@@ -51,8 +51,8 @@ SENSING_TOLERANCE_M = 0.05
 STALE_POSE_S = 0.25  # a lidar report is placed from a pose at most this old: 10 Hz asked, one lost at most
 LINK_LOST_S = 3.0  # heartbeats come at 1 Hz: three missed in a row is a lost link
 GCS_HEARTBEAT_S = 1.0
-# Stopping first: an obstacle on the route nearer than the rover drives while a replan is uploaded (as
-# long as the slowest of the last UPLOADS_SEEN uploads took, or one lost frame's timeout on a link that
+# Stopping first: an obstacle on the route nearer than the rover drives while a replan is planned and
+# uploaded (as long as the slowest of the last UPLOADS_SEEN took, or one lost frame's timeout on a link that
 # loses frames; in the vehicle's time however fast its clock runs) plus its stopping distance gets a HOLD
 # before the replan, resent every STOP_RESEND_S until acknowledged. On a clean link uploads take
 # milliseconds and the rover replans on the move.
@@ -125,7 +125,7 @@ class MissionRun:
         self.position_seen = self.attitude_seen = 0.0  # wall times of the last position and attitude
         self.clock_rate = 1.0  # vehicle seconds per wall second (a simulator may run faster)
         self._clock_mark: tuple[float, float] | None = None  # (wall, vehicle) where the rate was last measured
-        self.upload_s: list[float] = []  # wall seconds of the last uploads
+        self.replan_s: list[float] = []  # wall seconds of the last plans with their uploads
         # Flags raised while observing, acted on by act():
         self.blocked = False  # the route crosses a newly seen obstacle
         self.collided = False
@@ -180,7 +180,7 @@ class MissionRun:
                               self.vehicle.ardupilot)
         self.items = items  # what the vehicle should hold: if the upload is cut short, recovery sees it does not
         report = self.client.upload(items)
-        self.upload_s = [*self.upload_s[1 - UPLOADS_SEEN:], report.seconds]
+        self.replan_s = [*self.replan_s[1 - UPLOADS_SEEN:], ms / 1000.0 + report.seconds]
         self.log.event("upload", "info", f"uploaded {report.items} items ({report.retries} retries) in "
                        f"{report.seconds:.2f} s", items=report.items, retries=report.retries, seconds=report.seconds,
                        bytes=report.bytes)
@@ -470,15 +470,15 @@ class MissionRun:
         return float(along[hit[0] + 1] - along[here])
 
     def _stop_horizon_m(self) -> float:
-        """How far the rover goes before a replan takes over: at speed while an upload takes as long as the
-        slowest recent one (in the vehicle's time), then braking, plus its radius."""
+        """How far the rover goes before a replan takes over: at speed while planning and uploading take as
+        long as the slowest recent ones (in the vehicle's time), then braking, plus its radius."""
         v = self.mission.vehicle
         speed = max(math.hypot(*self.velocity), v.speed_m_s)
-        upload_s = max(self.upload_s, default=0.0)
+        replan_s = max(self.replan_s, default=0.0)
         lost, got = getattr(self.conn, "mav_loss", 0), getattr(self.conn, "mav_count", 0)
         if lost > LOSSY * max(lost + got, 1):
-            upload_s = max(upload_s, TIMEOUT_S)
-        return speed * upload_s * self.clock_rate + speed ** 2 / (2 * v.accel_m_s2) + v.radius_m
+            replan_s = max(replan_s, TIMEOUT_S)
+        return speed * replan_s * self.clock_rate + speed ** 2 / (2 * v.accel_m_s2) + v.radius_m
 
     def _replan(self, resume: bool) -> None:
         """Replan and upload; AUTO again after a collision (the vehicle holds), or if the old route ran out

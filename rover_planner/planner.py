@@ -21,7 +21,7 @@ import numpy as np
 
 from rover_planner.amended_astar import AmendedAStar
 from rover_planner.astar import AStar
-from rover_planner.driven_route import DriveModel, drivable_marks
+from rover_planner.driven_route import DrivableMarks, DriveModel, drivable_marks
 from rover_planner.errors import MissionError, NoRouteError, PlanningLimitError
 from rover_planner.geo import GeoPoint, cells_to_geo
 from rover_planner.grid import GridMap, inflate
@@ -71,6 +71,9 @@ class RoutePlan:
     repaired: int
     faults: int
     intrusion_m: float
+
+
+REROUTES = 3  # searches again with an undrivable stretch closed, at most
 
 
 def warm_up() -> None:
@@ -152,6 +155,45 @@ def plan_route(
         if blocked[goal[1], goal[0]]:
             raise NoRouteError(f"goal {_place(goal)} is within the rover's clearance of an obstacle (vehicle.radius_m)")
     limits = SearchLimits(settings.max_planning_time_s, settings.max_expansions)
+    model = DriveModel.of(vehicle, grid.resolution)
+    route, expanded = _search(blocked, grid, start, goals, start_heading, settings, turn_cells, limits)
+    drive = _drivable(route, goals, grid, model, start_m)
+    # A leg no choice of the route's waypoints drives clear (a one-cell jog beside a pillar, too short
+    # to be driven, too tight to be cut): search again with that stretch of route closed, and keep
+    # the new route if the vehicle drives it with fewer faults.
+    for _ in range(REROUTES):
+        if not drive.faults:
+            break
+        closed = blocked.copy()
+        keep = {start, *goals}
+        for a, b in drive.faulty:
+            for x, y in route[a + 1 : b + 1].tolist():
+                if (x, y) not in keep:
+                    closed[y, x] = True
+        try:
+            other, more = _search(closed, grid, start, goals, start_heading, settings, turn_cells, limits)
+        except NoRouteError:
+            break
+        expanded += more
+        other_drive = _drivable(other, goals, grid, model, start_m)
+        if (other_drive.faults, other_drive.intrusion_m) >= (drive.faults, drive.intrusion_m):
+            break
+        route, drive, blocked = other, other_drive, closed
+    return RoutePlan(route, drive.marks, route_metrics(route, grid.resolution, turn_cost_m, start_heading),
+                     expanded, turn_cost_m, drive.repaired, drive.faults, drive.intrusion_m)
+
+
+def _search(
+    blocked: np.ndarray,
+    grid: GridMap,
+    start: tuple[int, int],
+    goals: list[tuple[int, int]],
+    start_heading: float | None,
+    settings: PlannerSettings,
+    turn_cells: float,
+    limits: SearchLimits,
+) -> tuple[np.ndarray, int]:
+    """The route's cells over `blocked` by the mission's algorithm, and the expansions it took."""
     diagonal = settings.connectivity == 8
     try:
         if settings.algorithm == "amended":
@@ -160,38 +202,40 @@ def plan_route(
             if tour is None:
                 here, goal = _legs(start, goals)[reached]
                 raise NoRouteError(_unreachable_reason(blocked, here, goal, diagonal))
-            route, expanded = tour.cells, tour.expanded
-        else:
-            pieces = [np.array([start], dtype=np.int64)]
-            heading, expanded = start_heading, 0
-            astar = AStar(blocked, settings.connectivity, settings.heuristic) if settings.algorithm == "astar" else None
-            for here, goal in _legs(start, goals):
-                if astar is not None:
-                    leg = astar.plan(here, goal, limits)
-                else:
-                    leg = paper_astar(blocked, here, goal, settings.connectivity, turn_cells, heading, limits)
-                if leg is None:
-                    raise NoRouteError(_unreachable_reason(blocked, here, goal, diagonal))
-                expanded += leg.expanded
-                pieces.append(leg.cells[1:])
-                if len(leg.cells) > 1:
-                    heading = float(move_bearings(leg.cells[-2:])[0])
-            route = np.concatenate(pieces)
+            return tour.cells, tour.expanded
+        pieces = [np.array([start], dtype=np.int64)]
+        heading, expanded = start_heading, 0
+        astar = AStar(blocked, settings.connectivity, settings.heuristic) if settings.algorithm == "astar" else None
+        for here, goal in _legs(start, goals):
+            if astar is not None:
+                leg = astar.plan(here, goal, limits)
+            else:
+                leg = paper_astar(blocked, here, goal, settings.connectivity, turn_cells, heading, limits)
+            if leg is None:
+                raise NoRouteError(_unreachable_reason(blocked, here, goal, diagonal))
+            expanded += leg.expanded
+            pieces.append(leg.cells[1:])
+            if len(leg.cells) > 1:
+                heading = float(move_bearings(leg.cells[-2:])[0])
+        return np.concatenate(pieces), expanded
     except MemoryError:
         raise PlanningLimitError(
             f"not enough memory to search a {grid.width}x{grid.height} map "
             f"({'with headings, ' if settings.algorithm == 'amended' else ''}{settings.connectivity}-connected)"
         ) from None
-    # Goals are waypoints even when the route runs straight through them.
+
+
+def _drivable(route: np.ndarray, goals: list[tuple[int, int]], grid: GridMap, model: DriveModel,
+              start_m: tuple[float, float] | None) -> DrivableMarks:
+    """The waypoints of `route` the vehicle drives clear; goals are waypoints even when the route runs
+    straight through them."""
     goal_at, i = [], 0
     for n, cell in enumerate(map(tuple, route.tolist())):
         while i < len(goals) and cell == goals[i]:
             goal_at.append(n)
             i += 1
-    drive = drivable_marks(route, np.union1d(turning_point_indices(route), goal_at), np.array(goal_at),
-                           grid.blocked, grid.resolution, DriveModel.of(vehicle, grid.resolution), start_m)
-    return RoutePlan(route, drive.marks, route_metrics(route, grid.resolution, turn_cost_m, start_heading),
-                     expanded, turn_cost_m, drive.repaired, drive.faults, drive.intrusion_m)
+    return drivable_marks(route, np.union1d(turning_point_indices(route), goal_at), np.array(goal_at),
+                          grid.blocked, grid.resolution, model, start_m)
 
 
 def plan_mission(

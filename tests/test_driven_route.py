@@ -106,9 +106,10 @@ def test_every_leg_is_longer_than_wp_radius_and_goals_stay(obstacles, connectivi
     # Nothing reported: every leg but one ending the route within WP_RADIUS is long enough to be driven,
     # and each clears the obstacles by the radius (by the sampling oracle, within its spacing).
     legs = np.hypot(*np.diff(points, axis=0).T)
-    assert (legs[:-1] > DriveModel.of(vehicle, res).wp_radius_m).all()
+    wp_radius = DriveModel.of(vehicle, res).wp_radius_m
+    assert (legs[:-1] > wp_radius).all()
     for a, b in itertools.pairwise(points):
-        if blocked.any() and np.hypot(*(b - a)) > 0:
+        if blocked.any() and np.hypot(*(b - a)) > wp_radius:  # (a last leg inside WP_RADIUS is not driven)
             sampled, spacing = sampled_clearance(np.array([a, b]), blocked, res)
             assert sampled >= vehicle.radius_m - spacing - 1e-9
 

@@ -4,17 +4,18 @@ ArduPilot Rover (and the bundled stub) counts a waypoint reached inside WP_RADIU
 sharper than WP_PIVOT_ANGLE it stops at the waypoint and pivots; at a gentler turn it leaves for
 the next leg as soon as it is within WP_RADIUS, cutting the corner inside the triangle of where it
 turned off, the waypoint and where it is back on the next leg (and a little outside it:
-CORNER_SLACK). A waypoint within WP_RADIUS of where the rover stands
-is passed over at once, and the rover heads for the next one from where it is. So the route's
-cells all clearing the obstacles is not enough: a one-cell jog shorter than WP_RADIUS beside a
-pillar is skipped, and the rover cuts from the jog's start to the next turn past the pillar.
+CORNER_SLACK). A waypoint within WP_RADIUS of where the rover stands is passed over at once, and
+the rover heads for the next one from where it is. So the route's cells all clearing the
+obstacles is not enough: a one-cell jog shorter than WP_RADIUS beside a pillar is skipped, and
+the rover cuts from the jog's start to the next turn past the pillar.
 
 `drivable_marks` walks the turning points with that model. Where a leg is too short to be driven
 or what the rover sweeps on it comes within its radius of an obstacle, it chooses other cells of
-the same route as waypoints near the fault: the fewest waypoints, then the shortest drive, by a
-small dynamic programme over those cells, with every leg longer than WP_RADIUS and clear. The
-cells of the route, and so its length and the searched optimum, are unchanged; only which of
-them are uploaded differs.
+the same route as waypoints near the fault: the least intrusion, then the fewest waypoints, then
+the shortest drive, by a small dynamic programme over those cells (every leg longer than
+WP_RADIUS). The cells of the route, and so its length and the searched optimum, are unchanged;
+only which of them are uploaded differs. Where no choice drives clear, the planner closes that
+stretch and searches again (planner.REROUTES).
 
 Example (1 m cells, WP_RADIUS 1.5 m: the one-cell jog at x 2 -> 3 cannot be driven):
     >>> import numpy as np

@@ -11,12 +11,13 @@ from hypothesis import given
 from hypothesis import strategies as st
 from sitl_harness import load, run_until
 
+from rover_planner.amended_astar import AmendedAStar
 from rover_planner.clearance import clearance
-from rover_planner.driven_route import DriveModel
+from rover_planner.driven_route import DriveModel, drivable_marks
 from rover_planner.errors import NoRouteError
 from rover_planner.grid import GridMap
 from rover_planner.mission import PlannerSettings, VehicleSettings, load_mission
-from rover_planner.planner import plan_route
+from rover_planner.planner import plan_route, planning_grid, resolve_turn_cost_m
 from rover_planner.route import turning_point_indices
 from sitl_stub.link import Link
 from sitl_stub.sim import AUTO, HOLD, Simulator
@@ -121,3 +122,29 @@ def test_plain_turning_points_when_nothing_is_cut():
     plan = plan_route(GridMap(blocked, 1.0), (0, 5), [(9, 5)], 90.0, PlannerSettings(), VehicleSettings(0.4))
     assert plan.marks.tolist() == turning_point_indices(plan.cells).tolist()
     assert (plan.repaired, plan.faults) == (0, 0)
+
+
+def test_a_stretch_no_waypoints_drive_clear_is_searched_again():
+    """Beside the warehouse pillar at (86, 58), the searched route's jog cannot be driven clear by any
+    choice of its own cells; the planner closes that stretch, searches again, and the stub drives it."""
+    mission = load_mission(str(WAREHOUSE))
+    start, goal = (88, 55), (70, 57)
+    mission = replace(mission, world=mission.grid, start=start, start_heading=0.0, goals=[goal])
+    res, vehicle = mission.grid.resolution, mission.vehicle
+    turn_cells = resolve_turn_cost_m(mission.planner, vehicle) / res
+    first, _ = AmendedAStar(planning_grid(mission.grid, vehicle.radius_m), 4, turn_cells).plan_tour(start, [goal], 0.0)
+    as_searched = drivable_marks(first.cells, turning_point_indices(first.cells), np.array([len(first.cells) - 1]),
+                                 mission.grid.blocked, res, DriveModel.of(vehicle, res))
+    assert as_searched.faults > 0 and as_searched.intrusion_m > 0.05
+    plan = plan_route(mission.grid, start, [goal], 0.0, mission.planner, vehicle)
+    assert plan.faults == 0
+    link = Link("udpin:127.0.0.1:0")
+    try:
+        sim = Simulator(mission, link, speedup=float("inf"))
+        load(sim, [(16, 0.0, 0.0, e, n) for e, n in (plan.cells[plan.marks[1:]] + 0.5) * res])
+        sim.arm(True, False)
+        sim.set_mode(AUTO)
+        run_until(sim, lambda: sim.mode == HOLD, limit_s=200.0)
+        assert (sim.collisions, sim.mission_complete) == (0, True)
+    finally:
+        link.close()

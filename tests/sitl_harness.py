@@ -61,14 +61,21 @@ def simulator_thread(mission: Mission, speedup: float = 20.0, impairment: Impair
     """The stub running in a thread on udpin:127.0.0.1:<free port> (its `link.address`)."""
     link = Link("udpin:127.0.0.1:0", 1, 1, impairment, seed, signing_key=signing_key)
     sim = Simulator(mission, link, speedup=speedup, gcs_sysids=gcs_sysids)
-    thread = threading.Thread(target=sim.run, daemon=True)
+    with in_thread(sim.run, sim.stop, link.close):
+        yield sim
+
+
+@contextmanager
+def in_thread(run: Callable[[], None], stop: Callable[[], None], close: Callable[[], None]) -> Iterator[None]:
+    """`run` in a daemon thread until the block ends; then `stop`, a bounded join, and `close`."""
+    thread = threading.Thread(target=run, daemon=True)
     thread.start()
     try:
-        yield sim
+        yield
     finally:
-        sim.stop()
+        stop()
         thread.join(timeout=10)
-        link.close()
+        close()
 
 
 @contextmanager

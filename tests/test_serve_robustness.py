@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from sitl_harness import FLOODER, command, simulator_thread, wall_mission
+from sitl_harness import FLOODER, command, in_thread, simulator_thread, wall_mission
 
 from rover_planner.geo import enu_to_geo
 from rover_planner.mission import Mission
@@ -30,14 +29,8 @@ def serving(mission: Mission, sim: Simulator, gcs_ports: list[int],
                              [f"udpin:127.0.0.1:{p}" for p in gcs_ports])
     if limit is not None:
         service.limit = limit
-    thread = threading.Thread(target=service.run, daemon=True)
-    thread.start()
-    try:
+    with in_thread(service.run, service.stop, service.close):
         yield service
-    finally:
-        service.stop()
-        thread.join(timeout=10)
-        service.close()
 
 
 def ground_station(port: int, sysid: int) -> mavutil.mavfile:

@@ -179,6 +179,9 @@ def plan_json(mission: Mission, plan: Plan) -> dict:
         "waypoints": [{"x": w.x, "y": w.y, "lat": w.lat, "lon": w.lon} for w in plan.waypoints],
         "expanded": plan.expanded,
         "plan_ms": plan.plan_ms,
+        "legs_mended": plan.legs_mended,
+        "legs_not_clear": plan.legs_not_clear,
+        "intrusion_m": None if math.isinf(plan.intrusion_m) else plan.intrusion_m,
     }
 
 
@@ -192,8 +195,16 @@ def _summary(mission: Mission, plan: Plan, auto: bool) -> str:
         f"cost {m.cost_m:.2f} m, "
         f"{len(plan.waypoints)} waypoints",
         f"search: {plan.expanded} expansions in {plan.plan_ms:.1f} ms",
-        "   #  cell          lat            lon",
     ]
+    if plan.legs_mended:
+        lines.append(f"waypoints re-chosen {plan.legs_mended} time{'' if plan.legs_mended == 1 else 's'} so that the "
+                     "vehicle drives them clear (WP_RADIUS, cut corners)")
+    if plan.legs_not_clear:
+        depth = "to a waypoint it passes over" if math.isinf(plan.intrusion_m) else \
+            f"{plan.intrusion_m * 100:.0f} cm inside the radius at worst"
+        lines.append(f"warning: {plan.legs_not_clear} leg(s) come within vehicle.radius_m of an obstacle as the "
+                     f"vehicle drives them ({depth})")
+    lines.append("   #  cell          lat            lon")
     lines += [f"{i:4d}  {f'({w.x},{w.y})':12s}  {w.lat:.8f}  {w.lon:.8f}" for i, w in enumerate(plan.waypoints)]
     return "\n".join(lines)
 

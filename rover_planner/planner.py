@@ -54,6 +54,9 @@ class Plan:
     waypoints: list[Waypoint]
     expanded: int
     plan_ms: float
+    legs_mended: int  # times waypoints were re-chosen so the vehicle drives them clear
+    legs_not_clear: int  # legs that still come within the rover's radius of an obstacle as driven
+    intrusion_m: float  # how far inside at worst (inf: a waypoint the vehicle passes over)
 
 
 @dataclass(frozen=True)
@@ -263,7 +266,7 @@ def plan_mission(
     geo = cells_to_geo(mission.origin, points, mission.grid.resolution)
     waypoints = [Waypoint(int(x), int(y), p.lat, p.lon) for (x, y), p in zip(points.tolist(), geo, strict=True)]
     return Plan(settings.algorithm, settings.connectivity, route.turn_cost_m, cells, metrics, waypoints, route.expanded,
-                (time.perf_counter() - t0) * 1000.0)
+                (time.perf_counter() - t0) * 1000.0, route.repaired, route.faults, route.intrusion_m)
 
 
 def home_point(mission: Mission) -> GeoPoint:

@@ -13,7 +13,7 @@ from conftest import MISSIONS
 from rover_planner.waypoint_files import read_waypoint_file
 
 FIELDS = {"algorithm", "connectivity", "turn_cost_m", "length_m", "turns", "heading_change_deg", "cost", "cells",
-          "waypoints", "expanded", "plan_ms"}
+          "waypoints", "expanded", "plan_ms", "legs_mended", "legs_not_clear", "intrusion_m"}
 
 
 def _plan(*args: str) -> subprocess.CompletedProcess[str]:
@@ -31,6 +31,7 @@ def test_plan_json_has_the_documented_fields() -> None:
     assert out["turns"] == 1 and out["length_m"] == 13.0
     assert out["cost"] == pytest.approx(out["length_m"] + out["turn_cost_m"] * out["heading_change_deg"] / 90)
     assert [(w["x"], w["y"]) for w in out["waypoints"]] == [(0, 0), (0, 6), (7, 6)]
+    assert (out["legs_mended"], out["legs_not_clear"], out["intrusion_m"]) == (0, 0, 0.0)
 
 
 def test_overrides_change_the_search() -> None:

@@ -88,6 +88,10 @@ def warm_up() -> None:
         AmendedAStar(free, connectivity, 1.0).plan_tour((0, 0), [(2, 2), (0, 2)])
         AmendedAStar(free, connectivity, 1.0, replanning=True).plan((0, 0), (2, 2))
     free_region_size(free, (0, 0), False)
+    # The waypoint mending's kernels too (a jog shorter than WP_RADIUS, a cut corner): compiled at the
+    # first replan that needs them, they would cost seconds while the rover drives on.
+    jog = np.array([[0, 0], [1, 0], [1, 1], [2, 1], [2, 2]])
+    drivable_marks(jog, np.arange(5), np.array([4]), free, 1.0, DriveModel(0.1, 1.2, 30.0, 1.0))
 
 
 def resolve_turn_cost_m(settings: PlannerSettings, vehicle: VehicleSettings) -> float:

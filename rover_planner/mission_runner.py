@@ -28,7 +28,7 @@ import math
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -41,6 +41,7 @@ from rover_planner.grid import GridMap, inflate
 from rover_planner.mission import Mission, PlannerSettings
 from rover_planner.mission_protocol import TIMEOUT_S, MissionClient, mission_items
 from rover_planner.obstacle_map import cells_hit, obstacle_points, off_known
+from rover_planner.param_client import read_params
 from rover_planner.planner import home_point, plan_route
 from rover_planner.route import route_metrics
 from rover_planner.run_log import RunLog
@@ -192,6 +193,7 @@ class MissionRun:
     def start(self) -> None:
         """Ask for telemetry at the lidar's rate, plan, upload, arm and switch to AUTO."""
         self.ask_telemetry()
+        self.read_vehicle_params()
         self.plan_and_upload()
         arm(self.conn, self.vehicle)
         set_mode(self.conn, self.vehicle, "AUTO")
@@ -356,6 +358,21 @@ class MissionRun:
         of (nearly) the same instant, and extrapolated over the rest by speed and turn rate."""
         for msg_id in (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_ATTITUDE):
             command(self.conn, self.vehicle, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 100_000)
+
+    def read_vehicle_params(self) -> None:
+        """Plan for the vehicle as it is set up: its WP_RADIUS and WP_PIVOT_ANGLE decide which legs it
+        passes over and which corners it cuts (driven_route.py), whatever the mission file says."""
+        got = read_params(self.conn, self.vehicle, ["WP_RADIUS", "WP_PIVOT_ANGLE"])
+        v = self.mission.vehicle
+        said = {"WP_RADIUS": acceptance_radius_m(v, self.res), "WP_PIVOT_ANGLE": v.pivot_angle_deg}
+        differ = {k: x for k, x in got.items() if abs(x - said[k]) > 1e-4 * max(abs(said[k]), 1.0)}
+        if not differ:
+            return
+        self.mission = replace(self.mission, vehicle=replace(
+            v, wp_radius_m=differ.get("WP_RADIUS", v.wp_radius_m),
+            pivot_angle_deg=differ.get("WP_PIVOT_ANGLE", v.pivot_angle_deg)))
+        text = ", ".join(f"{k} {x:g} (the mission says {said[k]:g})" for k, x in differ.items())
+        self.log.event("vehicle_params", "warning", f"the vehicle's {text}: planning for the vehicle's", **differ)
 
     def _recover(self, what: str) -> None:
         """The vehicle is heard again, or has rebooted: from where it is now, check it still holds our

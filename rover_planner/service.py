@@ -87,6 +87,8 @@ class PlannerService:
         # While an upload or a command waits on the vehicle link, the ground stations are read from its hooks.
         self.vehicle_conn.message_hooks.append(lambda conn, msg: self._serve_gcs_meanwhile())
         self.vehicle_conn.idle_hooks.append(lambda conn: self._serve_gcs_meanwhile())
+        self.follower.ask_telemetry()
+        self.follower.read_vehicle_params()
         self.stopped = False
 
     def _to_gcs(self, conn: Any, msg: Any) -> None:

@@ -1,0 +1,38 @@
+"""The vehicle's own WP_RADIUS / WP_PIVOT_ANGLE, read over the parameter protocol, are what the planner plans for."""
+
+from __future__ import annotations
+
+import json
+
+from sitl_harness import simulator_thread, wall_mission
+
+from rover_planner.log_reader import LogReader
+from rover_planner.mission_runner import MissionRun
+from rover_planner.param_client import read_params
+from rover_planner.recorder import Recorder
+from rover_planner.run_log import RunLog
+from rover_planner.vehicle_commands import connect, wait_vehicle
+
+
+def test_the_vehicles_wp_radius_is_planned_for_not_the_missions(tmp_path):
+    mission = wall_mission()  # says wp_radius_m 0.3; the vehicle is set to 2 m, as ArduPilot's default
+    with simulator_thread(mission, speedup=10.0) as sim:
+        sim.params.set("WP_RADIUS", 2.0)
+        conn = connect(f"udpout:127.0.0.1:{sim.link.address[1]}")
+        rec = Recorder(tmp_path / "run.mcap")
+        try:
+            vehicle = wait_vehicle(conn, 10)
+            got = read_params(conn, vehicle, ["WP_RADIUS", "NO_SUCH_PARAM"], timeout_s=0.3, retries=2)
+            run = MissionRun(conn, vehicle, mission, mission.planner, mission.grid.blocked, show=lambda text: None,
+                             log=RunLog(rec, mission))
+            run.read_vehicle_params()
+        finally:
+            conn.close()
+            rec.close()
+    assert got == {"WP_RADIUS": 2.0}  # and nothing for a parameter the vehicle does not have
+    assert run.mission.vehicle.wp_radius_m == 2.0
+    assert run.mission.vehicle.pivot_angle_deg == mission.vehicle.pivot_angle_deg  # the same on both
+    events = [json.loads(m.data) for ch, m in LogReader(tmp_path / "run.mcap").messages()
+              if ch.topic == "/planner/events"]
+    assert [(e["kind"], e["WP_RADIUS"]) for e in events] == [("vehicle_params", 2.0)]
+    assert "the mission says 0.3" in events[0]["message"]

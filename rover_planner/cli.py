@@ -211,10 +211,11 @@ def _summary(mission: Mission, plan: Plan, auto: bool) -> str:
 
 def _prepare_core() -> None:
     """Load (or, the first time, compile) the search core before anything is timed."""
+    from rover_planner.driven_route import mending_is_compiled
     from rover_planner.planner import warm_up
     from rover_planner.search_core import core_is_compiled
 
-    if not core_is_compiled():
+    if not (core_is_compiled() and mending_is_compiled()):
         print("rover-planner: compiling the planner core (first run only, a few seconds)...", file=sys.stderr,
               flush=True)
     warm_up()

@@ -37,6 +37,7 @@ from numba import njit
 
 from rover_planner.clearance import shape_clearance
 from rover_planner.mission import VehicleSettings
+from rover_planner.search_core import is_cached
 
 _EPS = 1e-9
 # A corner cut is a curve, not the triangle: steering for a lookahead point on the next leg, the
@@ -149,6 +150,11 @@ def _choose(points: np.ndarray, nodes: np.ndarray, mandatory: np.ndarray, before
             if mandatory[t] and t != 0:
                 break  # no leg may pass over a goal
     return came, worst[m - 1]
+
+
+def mending_is_compiled() -> bool:
+    """Whether the waypoint-mending kernels are in numba's on-disk cache."""
+    return is_cached(_choose) and is_cached(_intrusion)
 
 
 class _Walk:

@@ -29,6 +29,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -366,12 +367,18 @@ def _region_size(blocked: np.ndarray, width: int, height: int, start: int, diago
     return tail
 
 
-def core_is_compiled() -> bool:
-    """Whether numba's on-disk cache already holds the search kernel (else the first call compiles)."""
+def is_cached(kernel: Any) -> bool:
+    """Whether numba's on-disk cache already holds `kernel` (an njit(cache=True) function; else its
+    first call compiles)."""
     try:
-        return Path(_expand._cache._cache_file._index_path).is_file()
+        return Path(kernel._cache._cache_file._index_path).is_file()
     except AttributeError:  # a numba without this cache layout: assume compiled, say nothing
         return True
+
+
+def core_is_compiled() -> bool:
+    """Whether the search kernel is in numba's on-disk cache."""
+    return is_cached(_expand)
 
 
 class SearchWorkspace:

@@ -11,12 +11,12 @@ Example:
     >>> import numpy as np
     >>> blocked = np.zeros((5, 5), dtype=bool)
     >>> blocked[2, 2] = True  # the square [2, 3] x [2, 3] at 1 m cells
-    >>> clears(np.array([[0.5, 0.5], [4.5, 0.5]]), blocked, 1.0, 1.5)  # passes 1.5 m below it
-    True
-    >>> clears(np.array([[0.5, 0.5], [4.5, 0.5]]), blocked, 1.0, 1.6)
-    False
-    >>> clears(np.array([[0.5, 4.5], [4.5, 4.5], [4.5, 0.5]]), blocked, 1.0, 0.5)  # a triangle over it
-    False
+    >>> clearance(np.array([[0.5, 0.5], [4.5, 0.5]]), blocked, 1.0, 5.0)  # a leg 1.5 m below it
+    1.5
+    >>> clearance(np.array([[0.5, 0.5], [4.5, 0.5]]), blocked, 1.0, 1.0)  # looked for within 1 m only
+    1.0
+    >>> clearance(np.array([[0.5, 4.5], [4.5, 4.5], [4.5, 0.5]]), blocked, 1.0, 5.0)  # a triangle over it
+    0.0
 """
 
 from __future__ import annotations
@@ -25,8 +25,6 @@ import math
 
 import numpy as np
 from numba import njit
-
-_EPS = 1e-9  # a gap of exactly the radius clears, as in grid.inflate
 
 
 @njit(cache=True)
@@ -89,9 +87,4 @@ def clearance(shape: np.ndarray, blocked: np.ndarray, res: float, reach: float) 
     """Distance from a convex `shape` (vertices in order, metres) to the nearest blocked cell's square;
     `reach` bounds the search (an obstacle further off counts as `reach`)."""
     return float(shape_clearance(np.ascontiguousarray(shape, dtype=np.float64).reshape(-1, 2),
-                            np.asarray(blocked, dtype=np.bool_), float(res), float(reach)))
-
-
-def clears(shape: np.ndarray, blocked: np.ndarray, res: float, radius: float) -> bool:
-    """Whether a convex `shape` keeps at least `radius` metres from every blocked cell."""
-    return clearance(shape, blocked, res, radius + 1.0) >= radius - _EPS
+                                   np.asarray(blocked, dtype=np.bool_), float(res), float(reach)))

@@ -109,6 +109,8 @@ def soak(hours: float, speedup: float, loss: float, seed: int, logs: Path) -> di
             raw[ch.metadata["direction"]] += 1
         elif ch.topic == EVENTS_TOPIC:
             event = json.loads(msg.data)
+            if event["kind"] not in ("plan", "replan"):
+                continue  # (a route_not_clear warning repeats its plan's figures)
             figures["legs_mended"] += event.get("legs_mended", 0)
             figures["legs_not_clear"] += event.get("legs_not_clear", 0)
     figures["recorded_out"], figures["recorded_in"] = raw["out"], raw["in"]

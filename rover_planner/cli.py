@@ -179,9 +179,7 @@ def plan_json(mission: Mission, plan: Plan) -> dict:
         "waypoints": [{"x": w.x, "y": w.y, "lat": w.lat, "lon": w.lon} for w in plan.waypoints],
         "expanded": plan.expanded,
         "plan_ms": plan.plan_ms,
-        "legs_mended": plan.legs_mended,
-        "legs_not_clear": plan.legs_not_clear,
-        "intrusion_m": None if math.isinf(plan.intrusion_m) else plan.intrusion_m,
+        **plan.drive.figures(),
     }
 
 
@@ -196,14 +194,12 @@ def _summary(mission: Mission, plan: Plan, auto: bool) -> str:
         f"{len(plan.waypoints)} waypoints",
         f"search: {plan.expanded} expansions in {plan.plan_ms:.1f} ms",
     ]
-    if plan.legs_mended:
-        lines.append(f"waypoints re-chosen {plan.legs_mended} time{'' if plan.legs_mended == 1 else 's'} so that the "
-                     "vehicle drives them clear (WP_RADIUS, cut corners)")
-    if plan.legs_not_clear:
-        depth = "to a waypoint it passes over" if math.isinf(plan.intrusion_m) else \
-            f"{plan.intrusion_m * 100:.0f} cm inside the radius at worst"
-        lines.append(f"warning: {plan.legs_not_clear} leg(s) come within vehicle.radius_m of an obstacle as the "
-                     f"vehicle drives them ({depth})")
+    mended = plan.drive.repaired
+    if mended:
+        lines.append(f"waypoints re-chosen {mended} time{'' if mended == 1 else 's'} so that the vehicle drives "
+                     "them clear (WP_RADIUS, cut corners)")
+    if plan.drive.faults:
+        lines.append(f"warning: {plan.drive.warning()}")
     lines.append("   #  cell          lat            lon")
     lines += [f"{i:4d}  {f'({w.x},{w.y})':12s}  {w.lat:.8f}  {w.lon:.8f}" for i, w in enumerate(plan.waypoints)]
     return "\n".join(lines)

@@ -89,6 +89,20 @@ class DrivableMarks:
     def faults(self) -> int:
         return len(self.faulty)
 
+    def figures(self) -> dict[str, float | int | None]:
+        """For logs and JSON: legs_mended, legs_not_clear and intrusion_m (None: a waypoint passed over)."""
+        return {"legs_mended": self.repaired, "legs_not_clear": self.faults,
+                "intrusion_m": None if math.isinf(self.intrusion_m) else self.intrusion_m}
+
+    def warning(self) -> str:
+        """The faults left, in words ('' if none)."""
+        if not self.faults:
+            return ""
+        depth = "one to a waypoint it passes over" if math.isinf(self.intrusion_m) else \
+            f"{self.intrusion_m * 100:.0f} cm inside the radius at worst"
+        return (f"{self.faults} leg(s) come within vehicle.radius_m of an obstacle as the vehicle drives them "
+                f"({depth})")
+
 
 @njit(cache=True)
 def _intrusion(points: np.ndarray, before: int, at: int, to: int, blocked: np.ndarray, res: float,
@@ -162,13 +176,13 @@ class _Walk:
 
     def __init__(self, points: np.ndarray, mandatory: set[int], blocked: np.ndarray, res: float,
                  model: DriveModel) -> None:
-        self.points, self.mandatory, self.res, self.model = points, mandatory, res, model
+        self.points, self.mandatory = points, mandatory
         self.blocked = np.ascontiguousarray(blocked, dtype=np.bool_)
-        self.shape = (res, model.radius_m, model.wp_radius_m, model.pivot_angle_deg, model.rejoin_m)
+        self.params = (res, model.radius_m, model.wp_radius_m, model.pivot_angle_deg, model.rejoin_m)
 
     def intrusion(self, before: int | None, at: int, to: int) -> float:
         """How far what the rover sweeps from node `at` to node `to` comes inside its radius (see _intrusion)."""
-        return float(_intrusion(self.points, -1 if before is None else before, at, to, self.blocked, *self.shape))
+        return float(_intrusion(self.points, -1 if before is None else before, at, to, self.blocked, *self.params))
 
     def choose(self, before: int | None, lo: int, hi: int, near: list[int]) -> tuple[list[int], float] | None:
         """Waypoints from node `lo` to node `hi` among `near` (see _choose); None when none can be driven."""
@@ -176,7 +190,7 @@ class _Walk:
                                                                                  if lo < n < hi}), dtype=np.int64)
         mandatory = np.array([n in self.mandatory for n in nodes.tolist()], dtype=np.bool_)
         came, worst = _choose(self.points, nodes, mandatory, -1 if before is None else before, self.blocked,
-                              *self.shape)
+                              *self.params)
         if came[-1] == -2:
             return None
         path, t = [], len(nodes) - 1

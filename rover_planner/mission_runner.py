@@ -161,19 +161,15 @@ class MissionRun:
         ms = (time.perf_counter() - t0) * 1000.0
         self.summary.planning_ms += ms
         kind = "replan" if replan else "plan"
-        cells, marks, metrics = plan.cells, plan.marks, plan.metrics
-        mended = f", {plan.repaired} legs mended for WP_RADIUS" if plan.repaired else ""
+        cells, marks, metrics, drive = plan.cells, plan.marks, plan.metrics, plan.drive
+        mended = f", waypoints re-chosen {drive.repaired}x for the vehicle" if drive.repaired else ""
         self.log.event(kind, "info", f"{kind} from {start}: {len(marks) - 1} waypoints, {metrics.length_m:.1f} m, "
                        f"{metrics.turns} turns, {plan.expanded} expansions in {ms:.1f} ms{mended}", planning_ms=ms,
                        expanded=plan.expanded, length_m=metrics.length_m, turns=metrics.turns,
-                       waypoints=len(marks) - 1, start=list(start), legs_mended=plan.repaired,
-                       legs_not_clear=plan.faults)
-        if plan.faults:
-            depth = "a waypoint it will pass over" if math.isinf(plan.intrusion_m) else \
-                f"{plan.intrusion_m * 100:.0f} cm inside its radius at worst"
-            self.log.event("route_not_clear", "warning", f"{plan.faults} leg(s) of the {kind} from {start} come near "
-                           f"an obstacle as the vehicle drives them: {depth}", legs=plan.faults,
-                           intrusion_m=None if math.isinf(plan.intrusion_m) else plan.intrusion_m)
+                       waypoints=len(marks) - 1, start=list(start), **drive.figures())
+        if drive.faults:
+            self.log.event("route_not_clear", "warning", f"{kind} from {start}: {drive.warning()}",
+                           **drive.figures())
         self.route = _Route(cells, marks)
         self.log.route(cells, cells[marks])
         points = cells_to_geo(self.mission.origin, cells[marks[1:]], self.res)

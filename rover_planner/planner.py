@@ -54,26 +54,24 @@ class Plan:
     waypoints: list[Waypoint]
     expanded: int
     plan_ms: float
-    legs_mended: int  # times waypoints were re-chosen so the vehicle drives them clear
-    legs_not_clear: int  # legs that still come within the rover's radius of an obstacle as driven
-    intrusion_m: float  # how far inside at worst (inf: a waypoint the vehicle passes over)
+    drive: DrivableMarks  # how the waypoints were chosen for the vehicle, and what faults are left
 
 
 @dataclass(frozen=True)
 class RoutePlan:
-    """Cells visiting every goal in order; `marks`, the indices of the waypoints among them (the first
-    is where the rover starts); their metrics, expansions, the turn cost used, and how many legs the
-    vehicle could not have driven clear as planned that other waypoints mended (`repaired`) or that
-    nothing near could (`faults`, coming `intrusion_m` inside the rover's radius at worst)."""
+    """Cells visiting every goal in order, their metrics, the expansions, the turn cost used, and the
+    waypoints among the cells as the vehicle drives them (`drive`: marks, re-choices, faults left)."""
 
     cells: np.ndarray
-    marks: np.ndarray
     metrics: RouteMetrics
     expanded: int
     turn_cost_m: float
-    repaired: int
-    faults: int
-    intrusion_m: float
+    drive: DrivableMarks
+
+    @property
+    def marks(self) -> np.ndarray:
+        """Indices of the waypoints among the cells; the first is where the rover starts."""
+        return self.drive.marks
 
 
 REROUTES = 3  # searches again with an undrivable stretch closed, at most
@@ -186,8 +184,8 @@ def plan_route(
         if (other_drive.faults, other_drive.intrusion_m) >= (drive.faults, drive.intrusion_m):
             break
         route, drive, blocked = other, other_drive, closed
-    return RoutePlan(route, drive.marks, route_metrics(route, grid.resolution, turn_cost_m, start_heading),
-                     expanded, turn_cost_m, drive.repaired, drive.faults, drive.intrusion_m)
+    return RoutePlan(route, route_metrics(route, grid.resolution, turn_cost_m, start_heading), expanded,
+                     turn_cost_m, drive)
 
 
 def _search(
@@ -270,7 +268,7 @@ def plan_mission(
     geo = cells_to_geo(mission.origin, points, mission.grid.resolution)
     waypoints = [Waypoint(int(x), int(y), p.lat, p.lon) for (x, y), p in zip(points.tolist(), geo, strict=True)]
     return Plan(settings.algorithm, settings.connectivity, route.turn_cost_m, cells, metrics, waypoints, route.expanded,
-                (time.perf_counter() - t0) * 1000.0, route.repaired, route.faults, route.intrusion_m)
+                (time.perf_counter() - t0) * 1000.0, route.drive)
 
 
 def home_point(mission: Mission) -> GeoPoint:

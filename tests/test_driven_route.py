@@ -16,7 +16,7 @@ from rover_planner.clearance import clearance
 from rover_planner.driven_route import DriveModel, drivable_marks
 from rover_planner.errors import NoRouteError
 from rover_planner.grid import GridMap
-from rover_planner.mission import PlannerSettings, VehicleSettings, load_mission
+from rover_planner.mission import Mission, PlannerSettings, VehicleSettings, load_mission
 from rover_planner.planner import plan_route, planning_grid, resolve_turn_cost_m
 from rover_planner.route import turning_point_indices
 from sitl_stub.link import Link
@@ -53,6 +53,22 @@ def sampled_clearance(shape: np.ndarray, blocked: np.ndarray, res: float) -> tup
     return float(np.hypot(gap[..., 0], gap[..., 1]).min()), spacing
 
 
+def drive_in_stub(mission: Mission, cells: np.ndarray, marks: np.ndarray) -> tuple[int, bool]:
+    """Upload the centres of cells[marks[1:]] to the stub in-process, drive them in AUTO until it holds:
+    its collisions, and whether it completed the mission."""
+    link = Link("udpin:127.0.0.1:0")
+    try:
+        sim = Simulator(mission, link, speedup=float("inf"))
+        points = (cells[marks[1:]] + 0.5) * mission.grid.resolution
+        load(sim, [(16, 0.0, 0.0, e, n) for e, n in points])
+        sim.arm(True, False)
+        sim.set_mode(AUTO)
+        run_until(sim, lambda: sim.mode == HOLD, limit_s=200.0)
+        return sim.collisions, sim.mission_complete
+    finally:
+        link.close()
+
+
 def test_a_jog_shorter_than_wp_radius_is_driven_clear_by_the_stub():
     """The soak's collision: south past a pillar, the turning points jog one cell (0.25 m = WP_RADIUS);
     the stub counts the jog reached at once and cuts from its start to the next turn into the pillar."""
@@ -63,23 +79,10 @@ def test_a_jog_shorter_than_wp_radius_is_driven_clear_by_the_stub():
     corners = turning_point_indices(plan.cells)
     legs = np.hypot(*np.diff(plan.cells[corners], axis=0).T) * mission.grid.resolution
     assert legs.min() <= mission.vehicle.wp_radius_m  # the jog is there
-    assert (plan.repaired, plan.faults) == (1, 0)
+    assert (plan.drive.repaired, plan.drive.faults) == (1, 0)
 
-    def drive(marks: np.ndarray) -> tuple[int, bool]:
-        link = Link("udpin:127.0.0.1:0")
-        try:
-            sim = Simulator(mission, link, speedup=float("inf"))
-            points = (plan.cells[marks[1:]] + 0.5) * mission.grid.resolution
-            load(sim, [(16, 0.0, 0.0, e, n) for e, n in points])
-            sim.arm(True, False)
-            sim.set_mode(AUTO)
-            run_until(sim, lambda: sim.mode == HOLD, limit_s=200.0)
-            return sim.collisions, sim.mission_complete
-        finally:
-            link.close()
-
-    assert drive(corners) == (1, False)  # the turning points as they were: into the pillar
-    assert drive(plan.marks) == (0, True)
+    assert drive_in_stub(mission, plan.cells, corners) == (1, False)  # the turning points: into the pillar
+    assert drive_in_stub(mission, plan.cells, plan.marks) == (0, True)
 
 
 @given(st.lists(st.tuples(st.integers(0, 13), st.integers(0, 13)), max_size=30),
@@ -102,7 +105,7 @@ def test_every_leg_is_longer_than_wp_radius_and_goals_stay(obstacles, connectivi
     on_route = [tuple(c) for c in plan.cells[plan.marks].tolist()]
     assert np.all(np.diff(plan.marks) > 0)
     assert all(g in on_route for g in goals) and on_route[-1] == goals[-1]
-    if plan.faults:
+    if plan.drive.faults:
         return
     # Nothing reported: every leg but one ending the route within WP_RADIUS is long enough to be driven,
     # and each clears the obstacles by the radius (by the sampling oracle, within its spacing).
@@ -121,7 +124,7 @@ def test_plain_turning_points_when_nothing_is_cut():
     blocked[2:8, 4] = True
     plan = plan_route(GridMap(blocked, 1.0), (0, 5), [(9, 5)], 90.0, PlannerSettings(), VehicleSettings(0.4))
     assert plan.marks.tolist() == turning_point_indices(plan.cells).tolist()
-    assert (plan.repaired, plan.faults) == (0, 0)
+    assert (plan.drive.repaired, plan.drive.faults) == (0, 0)
 
 
 def test_a_stretch_no_waypoints_drive_clear_is_searched_again():
@@ -137,14 +140,5 @@ def test_a_stretch_no_waypoints_drive_clear_is_searched_again():
                                  mission.grid.blocked, res, DriveModel.of(vehicle, res))
     assert as_searched.faults > 0 and as_searched.intrusion_m > 0.05
     plan = plan_route(mission.grid, start, [goal], 0.0, mission.planner, vehicle)
-    assert plan.faults == 0
-    link = Link("udpin:127.0.0.1:0")
-    try:
-        sim = Simulator(mission, link, speedup=float("inf"))
-        load(sim, [(16, 0.0, 0.0, e, n) for e, n in (plan.cells[plan.marks[1:]] + 0.5) * res])
-        sim.arm(True, False)
-        sim.set_mode(AUTO)
-        run_until(sim, lambda: sim.mode == HOLD, limit_s=200.0)
-        assert (sim.collisions, sim.mission_complete) == (0, True)
-    finally:
-        link.close()
+    assert plan.drive.faults == 0
+    assert drive_in_stub(mission, plan.cells, plan.marks) == (0, True)

@@ -67,8 +67,7 @@ def soak(hours: float, speedup: float, loss: float, seed: int, logs: Path) -> di
         log.session("soak", ["benchmarks/soak.py", *sys.argv[1:]])  # the map origin, for replay's track
         run = MissionRun(conn, vehicle, replace(mission, goals=[]), mission.planner, mission.grid.blocked,
                          show=lambda text: None, log=log, timeout_s=hours * 3600 / speedup * 3)
-        run.ask_telemetry()
-        run.read_vehicle_params()
+        run.prepare()
         arm(conn, vehicle)
         in_a_row = 0  # goals found unreachable one after another: 20 means the rover is walled in
         while run.sim_time_s < hours * 3600 and in_a_row < 20:

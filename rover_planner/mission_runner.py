@@ -188,8 +188,7 @@ class MissionRun:
 
     def start(self) -> None:
         """Ask for telemetry at the lidar's rate, plan, upload, arm and switch to AUTO."""
-        self.ask_telemetry()
-        self.read_vehicle_params()
+        self.prepare()
         self.plan_and_upload()
         arm(self.conn, self.vehicle)
         set_mode(self.conn, self.vehicle, "AUTO")
@@ -354,6 +353,11 @@ class MissionRun:
         of (nearly) the same instant, and extrapolated over the rest by speed and turn rate."""
         for msg_id in (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_ATTITUDE):
             command(self.conn, self.vehicle, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 100_000)
+
+    def prepare(self) -> None:
+        """Before the first plan: telemetry at the lidar's rate, and the vehicle's own waypoint parameters."""
+        self.ask_telemetry()
+        self.read_vehicle_params()
 
     def read_vehicle_params(self) -> None:
         """Plan for the vehicle as it is set up: its WP_RADIUS and WP_PIVOT_ANGLE decide which legs it

@@ -74,6 +74,7 @@ class PlannerService:
         # (broadcasts, and systems not seen yet, to all), so one station's replies do not flood the others.
         self.seen_on: dict[int, int] = {}
         self._serving = False  # reading the GCS links (never re-entered from a hook)
+        self._waiting = True  # the loop is not reading the GCS links itself: the hooks do (set up, uploads)
         self._served = 0.0  # when the GCS links were last read from a hook
         self.vehicle: Vehicle = wait_vehicle(self.vehicle_conn, wait_s)
         request_message(self.vehicle_conn, self.vehicle, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
@@ -87,8 +88,7 @@ class PlannerService:
         # While an upload or a command waits on the vehicle link, the ground stations are read from its hooks.
         self.vehicle_conn.message_hooks.append(lambda conn, msg: self._serve_gcs_meanwhile())
         self.vehicle_conn.idle_hooks.append(lambda conn: self._serve_gcs_meanwhile())
-        self.follower.ask_telemetry()
-        self.follower.read_vehicle_params()
+        self.follower.prepare()
         self.stopped = False
 
     def _to_gcs(self, conn: Any, msg: Any) -> None:
@@ -115,18 +115,17 @@ class PlannerService:
 
     def run(self) -> None:
         """Route and plan until `stop()`."""
-        self._served = math.inf  # in the loop itself the GCS links get their own turn
         while not self.stopped:
             busy = False
+            self._waiting = False  # the GCS links get their own turn below
             for _ in range(BATCH):
                 if self.vehicle_conn.recv_msg() is None:  # each is observed by the follower's message hook
                     break
                 busy = True
-            self._served = 0.0
+            self._waiting = True  # acting may upload or command: the hooks serve the GCS links meanwhile
             self.follower.act()
             while self.gotos:
                 self._goto(self.gotos.pop(0))
-            self._served = math.inf
             busy |= self._serve_gcs()
             if not busy:
                 time.sleep(0.002)
@@ -157,7 +156,7 @@ class PlannerService:
     def _serve_gcs_meanwhile(self) -> None:
         """From the vehicle link's hooks, while an upload or command waits: the GCS links every 10 ms."""
         now = time.monotonic()
-        if now - self._served >= 0.01:
+        if self._waiting and now - self._served >= 0.01:
             self._served = now
             self._serve_gcs()
 

@@ -64,13 +64,8 @@ class DriveModel:
     def of(cls, vehicle: VehicleSettings, resolution: float) -> DriveModel:
         """The mission's vehicle. WP_RADIUS defaults to half a cell, as the bundled simulator's does; the
         rejoin distance is the simulator's line-tracking lookahead (2 WP_RADIUS, or 0.5 s at WP_SPEED)."""
-        wp_radius = acceptance_radius_m(vehicle, resolution)
+        wp_radius = vehicle.acceptance_radius_m(resolution)
         return cls(vehicle.radius_m, wp_radius, vehicle.pivot_angle_deg, max(2 * wp_radius, 0.5 * vehicle.speed_m_s))
-
-
-def acceptance_radius_m(vehicle: VehicleSettings, resolution: float) -> float:
-    """The vehicle's WP_RADIUS: the mission's `vehicle.wp_radius_m`, or half a cell."""
-    return vehicle.wp_radius_m if vehicle.wp_radius_m is not None else resolution / 2
 
 
 @dataclass(frozen=True)

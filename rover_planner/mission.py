@@ -58,6 +58,10 @@ class VehicleSettings:
     pivot_delay_s: float = 0.0  # WP_PIVOT_DELAY
     wp_radius_m: float | None = None  # WP_RADIUS; None: half a cell
 
+    def acceptance_radius_m(self, resolution: float) -> float:
+        """WP_RADIUS: `wp_radius_m`, or half a cell of `resolution` (the bundled simulator's default too)."""
+        return self.wp_radius_m if self.wp_radius_m is not None else resolution / 2
+
 
 @dataclass(frozen=True)
 class Mission:

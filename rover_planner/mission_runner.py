@@ -34,7 +34,6 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.driven_route import acceptance_radius_m
 from rover_planner.errors import LinkError, LinkLostError, MissionTransferError, RoverPlannerError
 from rover_planner.geo import GeoPoint, cells_to_geo, geo_to_enu
 from rover_planner.grid import GridMap, inflate
@@ -364,7 +363,7 @@ class MissionRun:
         passes over and which corners it cuts (driven_route.py), whatever the mission file says."""
         got = read_params(self.conn, self.vehicle, ["WP_RADIUS", "WP_PIVOT_ANGLE"])
         v = self.mission.vehicle
-        said = {"WP_RADIUS": acceptance_radius_m(v, self.res), "WP_PIVOT_ANGLE": v.pivot_angle_deg}
+        said = {"WP_RADIUS": v.acceptance_radius_m(self.res), "WP_PIVOT_ANGLE": v.pivot_angle_deg}
         differ = {k: x for k, x in got.items() if abs(x - said[k]) > 1e-4 * max(abs(said[k]), 1.0)}
         if not differ:
             return
@@ -516,7 +515,7 @@ class MissionRun:
             return  # another mission's progress (or a vehicle that does not say)
         complete = getattr(msg, "mission_state", 0) == mavlink.MISSION_STATE_COMPLETE
         last = len(self.route.marks) - 1 if complete else msg.seq - 1
-        radius = acceptance_radius_m(self.mission.vehicle, self.res)
+        radius = self.mission.vehicle.acceptance_radius_m(self.res)
         for seq in range(1, last + 1):
             cell = self.route.cells[self.route.marks[seq]]
             if self.goals and tuple(int(v) for v in cell) == self.goals[0] and self.position is not None and \

@@ -61,7 +61,7 @@ class Params:
         p.values.update(
             WP_SPEED=v.speed_m_s, CRUISE_SPEED=v.speed_m_s, ATC_ACCEL_MAX=v.accel_m_s2,
             WP_PIVOT_RATE=v.pivot_rate_deg_s, WP_PIVOT_ANGLE=v.pivot_angle_deg, WP_PIVOT_DELAY=v.pivot_delay_s,
-            WP_RADIUS=v.wp_radius_m if v.wp_radius_m is not None else mission.grid.resolution / 2,
+            WP_RADIUS=v.acceptance_radius_m(mission.grid.resolution),
             SIM_FOOTPRINT=v.radius_m, SYSID_THISMAV=float(sysid),
         )
         return p

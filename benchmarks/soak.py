@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rover_planner.errors import MissionTransferError, NoRouteError, RoverPlannerError
+from rover_planner.common.errors import MissionTransferError, NoRouteError, RoverPlannerError
 from rover_planner.log_analysis import analyse
 from rover_planner.log_reader import LogReader, is_raw
 from rover_planner.log_topics import EVENTS_TOPIC

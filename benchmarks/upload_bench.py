@@ -21,7 +21,7 @@ import threading
 import time
 from pathlib import Path
 
-from rover_planner.errors import MissionTransferError
+from rover_planner.common.errors import MissionTransferError
 from rover_planner.geo import GeoPoint, enu_to_geo
 from rover_planner.mission import load_mission
 from rover_planner.mission_protocol import MissionClient, mission_items

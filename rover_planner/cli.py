@@ -22,8 +22,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from rover_planner import __version__
-from rover_planner.cli_parser import OneLineParser
-from rover_planner.errors import InputError, LogFileError, PlanningError, RoverPlannerError
+from rover_planner.common.cli_parser import OneLineParser
+from rover_planner.common.errors import InputError, LogFileError, PlanningError, RoverPlannerError
 from rover_planner.mission import ALGORITHMS, Mission, load_mission
 from rover_planner.signing import resolve_key, signing_options
 from rover_planner.signing import sysid_list as _sysids

@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from rover_planner.drive import DriveOptions, drive
-from rover_planner.errors import PlanningError
+from rover_planner.common.errors import PlanningError
 from rover_planner.grid import GridMap
 from rover_planner.log_analysis import analyse
 from rover_planner.mission import Mission, load_mission

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from rover_planner.compare import CompareRow
-from rover_planner.text_table import text_table
+from rover_planner.common.text_table import text_table
 
 _COLUMNS = [
     ("mission", lambda r: r.mission), ("algorithm", lambda r: r.algorithm),

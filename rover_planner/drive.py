@@ -15,7 +15,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.errors import LinkLostError, RoverPlannerError
+from rover_planner.common.errors import LinkLostError, RoverPlannerError
 from rover_planner.mission import Mission, PlannerSettings
 from rover_planner.mission_runner import MissionRun, RunSummary, known_grid
 from rover_planner.recorder import Recorder

@@ -37,7 +37,7 @@ from typing import Any
 
 from pymavlink import mavutil
 
-from rover_planner.errors import InputError, VehicleError
+from rover_planner.common.errors import InputError, VehicleError
 from rover_planner.log_reader import LogReader, from_vehicle, is_raw, raw_frame
 
 # A TCP write waits at most this long for room in the socket (pymavlink's socket is non-blocking and drops it).

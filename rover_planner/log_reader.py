@@ -37,7 +37,7 @@ from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata
 from mcap.writer import MCAP0_MAGIC as MCAP_MAGIC
 
-from rover_planner.errors import LogFileError
+from rover_planner.common.errors import LogFileError
 from rover_planner.log_topics import RAW_TOPIC
 
 

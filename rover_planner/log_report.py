@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from rover_planner.log_analysis import LogAnalysis
-from rover_planner.text_table import text_table
+from rover_planner.common.text_table import text_table
 
 
 def _ms(values: list[float]) -> str:

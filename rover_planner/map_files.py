@@ -18,7 +18,7 @@ import numpy as np
 import yaml
 from PIL import Image, UnidentifiedImageError
 
-from rover_planner.errors import MapError
+from rover_planner.common.errors import MapError
 from rover_planner.grid import MAX_CELLS
 
 MOVINGAI_PASSABLE = frozenset(".GS")

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from rover_planner.errors import MissionError
+from rover_planner.common.errors import MissionError
 from rover_planner.geo import GeoPoint
 from rover_planner.grid import MAX_CELLS, GridMap
 from rover_planner.map_files import load_movingai, load_ros_map, parse_ascii

@@ -23,7 +23,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.errors import MissionTransferError
+from rover_planner.common.errors import MissionTransferError
 from rover_planner.geo import GeoPoint
 
 TIMEOUT_S = 1.5

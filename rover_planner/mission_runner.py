@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.errors import LinkError, LinkLostError, MissionTransferError, RoverPlannerError
+from rover_planner.common.errors import LinkError, LinkLostError, MissionTransferError, RoverPlannerError
 from rover_planner.geo import GeoPoint, cells_to_geo, geo_to_enu
 from rover_planner.grid import GridMap, inflate
 from rover_planner.mission import Mission, PlannerSettings

@@ -14,7 +14,7 @@ Example:
     >>> paper_astar(wall, (0, 0), (4, 0), turn_cost=1.0)
     Traceback (most recent call last):
     ...
-    rover_planner.errors.PaperMethodStuck: the paper's quadrant method dead-ended after 2 expansions: ...
+    rover_planner.common.errors.PaperMethodStuck: the paper's quadrant method dead-ended after 2 expansions: ...
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-from rover_planner.errors import PaperMethodStuck, PlanningLimitError
+from rover_planner.common.errors import PaperMethodStuck, PlanningLimitError
 from rover_planner.moves import angle_between, compass_of_move
 from rover_planner.search_core import SearchLimits, SearchResult
 

@@ -22,7 +22,7 @@ import numpy as np
 from rover_planner.amended_astar import AmendedAStar
 from rover_planner.astar import AStar
 from rover_planner.driven_route import DrivableMarks, DriveModel, drivable_marks
-from rover_planner.errors import MissionError, NoRouteError, PlanningLimitError
+from rover_planner.common.errors import MissionError, NoRouteError, PlanningLimitError
 from rover_planner.geo import GeoPoint, cells_to_geo
 from rover_planner.grid import GridMap, inflate
 from rover_planner.mission import Mission, PlannerSettings, VehicleSettings

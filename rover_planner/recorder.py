@@ -50,7 +50,7 @@ from typing import Any
 from mcap.writer import CompressionType, Writer
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.errors import LogFileError
+from rover_planner.common.errors import LogFileError
 from rover_planner.foxglove_messages import FOXGLOVE_SCHEMAS, foxglove_schema
 from rover_planner.log_topics import EVENTS_SCHEMA, EVENTS_TOPIC, RAW_SCHEMA, RAW_TOPIC
 from rover_planner.mavlink_json import UNKNOWN_SCHEMA, is_unknown, message_json, message_schema, schema_name, to_json

@@ -24,7 +24,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import ListedColormap
 
-from rover_planner.errors import InputError
+from rover_planner.common.errors import InputError
 from rover_planner.mission import Mission
 from rover_planner.planner import Plan, planning_grid
 

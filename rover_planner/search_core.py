@@ -37,7 +37,7 @@ from numba import njit
 # LLVM's ctlz intrinsic: the radix heap's bucket index in one instruction.
 from numba.cpython.unsafe.numbers import leading_zeros as _clz
 
-from rover_planner.errors import PlanningLimitError
+from rover_planner.common.errors import PlanningLimitError
 from rover_planner.moves import Neighbourhood
 
 H_EUCLIDEAN = 0

@@ -29,7 +29,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.errors import RoverPlannerError
+from rover_planner.common.errors import RoverPlannerError
 from rover_planner.geo import GeoPoint, geo_to_enu
 from rover_planner.mission import Mission
 from rover_planner.mission_runner import MissionRun, known_grid

@@ -29,7 +29,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.errors import InputError
+from rover_planner.common.errors import InputError
 
 ENV_KEY = "ROVER_PLANNER_SIGNING_KEY"
 SECRET_OPTIONS = ("--signing-key", "--signing-passphrase")

@@ -43,7 +43,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.errors import LogFileError
+from rover_planner.common.errors import LogFileError
 from rover_planner.log_reader import LogReader, from_vehicle, is_raw, raw_frame, to_vehicle
 from rover_planner.recorder import Recorder
 

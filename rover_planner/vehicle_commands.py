@@ -22,7 +22,7 @@ from typing import Any
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.errors import VehicleError
+from rover_planner.common.errors import VehicleError
 
 ROVER_MODES = {"MANUAL": 0, "ACRO": 1, "STEERING": 3, "HOLD": 4, "LOITER": 5, "AUTO": 10, "RTL": 11,
                "SMART_RTL": 12, "GUIDED": 15}
@@ -61,7 +61,7 @@ def check_link_url(url: str, option: str = "--connect") -> None:
     >>> check_link_url("/etc/hostname")
     Traceback (most recent call last):
     ...
-    rover_planner.errors.VehicleError: --connect /etc/hostname: not a link: expected udpin:, udpout:, udp:, \
+    rover_planner.common.errors.VehicleError: --connect /etc/hostname: not a link: expected udpin:, udpout:, udp:, \
 udpbcast:, tcp:, tcpin: or a serial device
     """
     if url.startswith(LINK_SCHEMES) or (url.upper().startswith("COM") and url[3:].isdigit()):

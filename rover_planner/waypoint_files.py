@@ -40,7 +40,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rover_planner.errors import WaypointFileError
+from rover_planner.common.errors import WaypointFileError
 from rover_planner.geo import GeoPoint
 
 __all__ = [
@@ -136,7 +136,7 @@ def read_waypoint_file(path: str | Path) -> WaypointMission:
         >>> read_waypoint_file("does-not-exist.plan")
         Traceback (most recent call last):
         ...
-        rover_planner.errors.WaypointFileError: does-not-exist.plan: file not found
+        rover_planner.common.errors.WaypointFileError: does-not-exist.plan: file not found
     """
     return read_wpl(path) if _kind(path) == "wpl" else read_plan(path)
 

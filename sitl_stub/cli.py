@@ -12,8 +12,8 @@ import signal
 import sys
 from collections.abc import Sequence
 
-from rover_planner.cli_parser import OneLineParser
-from rover_planner.errors import LogFileError, RoverPlannerError
+from rover_planner.common.cli_parser import OneLineParser
+from rover_planner.common.errors import LogFileError, RoverPlannerError
 from rover_planner.mission import load_mission
 from rover_planner.recorder import DEFAULT_MAX_BYTES, Recorder
 from rover_planner.run_log import RunLog

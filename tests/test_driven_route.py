@@ -14,7 +14,7 @@ from sitl_harness import load, run_until
 from rover_planner.amended_astar import AmendedAStar
 from rover_planner.clearance import clearance
 from rover_planner.driven_route import DriveModel, drivable_marks
-from rover_planner.errors import NoRouteError
+from rover_planner.common.errors import NoRouteError
 from rover_planner.grid import GridMap
 from rover_planner.mission import Mission, PlannerSettings, VehicleSettings, load_mission
 from rover_planner.planner import plan_route, planning_grid, resolve_turn_cost_m

@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.errors import InputError
+from rover_planner.common.errors import InputError
 from rover_planner.log_analysis import analyse
 from rover_planner.map_files import load_movingai, load_ros_map
 from rover_planner.mission import parse_mission

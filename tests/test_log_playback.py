@@ -10,7 +10,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.errors import InputError, LogFileError, VehicleError
+from rover_planner.common.errors import InputError, LogFileError, VehicleError
 from rover_planner.log_playback import play
 from rover_planner.recorder import Recorder
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from rover_planner.errors import InputError
+from rover_planner.common.errors import InputError
 from rover_planner.mission import load_mission
 
 GOOD = """\

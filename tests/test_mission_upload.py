@@ -6,7 +6,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl_harness import simulator_thread, wall_mission
 
-from rover_planner.errors import MissionTransferError, VehicleError
+from rover_planner.common.errors import MissionTransferError, VehicleError
 from rover_planner.geo import GeoPoint, enu_to_geo
 from rover_planner.mission_protocol import MissionClient, mission_items
 from rover_planner.vehicle_commands import arm, connect, set_mode, wait_vehicle

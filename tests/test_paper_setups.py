@@ -8,7 +8,7 @@ import pytest
 from conftest import MISSIONS
 from dijkstra_oracle import move_allowed
 
-from rover_planner.errors import PaperMethodStuck
+from rover_planner.common.errors import PaperMethodStuck
 from rover_planner.mission import load_mission
 from rover_planner.planner import plan_mission, planning_grid
 

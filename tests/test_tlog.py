@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.errors import LogFileError
+from rover_planner.common.errors import LogFileError
 from rover_planner.log_reader import LogReader, from_vehicle, is_raw, raw_frame, to_vehicle
 from rover_planner.recorder import Recorder
 from rover_planner.tlog import export_tlog, import_tlog

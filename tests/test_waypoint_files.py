@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink import mavutil, mavwp
 
-from rover_planner.errors import InputError, WaypointFileError
+from rover_planner.common.errors import InputError, WaypointFileError
 from rover_planner.geo import GeoPoint
 from rover_planner.waypoint_files import (
     WaypointMission,

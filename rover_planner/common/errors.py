@@ -7,7 +7,7 @@ Example:
     >>> raise MissionError("m.yaml", "goals[0]", "[7, 99]", "outside the 10x10 map")
     Traceback (most recent call last):
     ...
-    rover_planner.errors.MissionError: m.yaml: goals[0] = [7, 99]: outside the 10x10 map
+    rover_planner.common.errors.MissionError: m.yaml: goals[0] = [7, 99]: outside the 10x10 map
 """
 
 from __future__ import annotations

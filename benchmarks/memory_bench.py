@@ -18,8 +18,8 @@ import sys
 CHILD = """
 import json, resource, sys, time
 import numpy as np
-from rover_planner.amended_astar import AmendedAStar
-from rover_planner.astar import AStar
+from rover_planner.planning.amended_astar import AmendedAStar
+from rover_planner.planning.astar import AStar
 size, conn, algo = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
 blocked = np.random.default_rng(5).random((size, size)) < 0.25
 blocked[0, 0] = blocked[-1, -1] = False

@@ -26,11 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from rover_planner.amended_astar import AmendedAStar
-from rover_planner.astar import AStar
-from rover_planner.map_files import load_movingai
-from rover_planner.route import route_metrics
-from rover_planner.turn_cost import auto_turn_cost_m
+from rover_planner.mission.map_files import load_movingai
+from rover_planner.planning.amended_astar import AmendedAStar
+from rover_planner.planning.astar import AStar
+from rover_planner.planning.route import route_metrics
+from rover_planner.planning.turn_cost import auto_turn_cost_m
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("ROVER_PLANNER_SHARED", REPO.parent / "shared"))

@@ -24,7 +24,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.recorder import Recorder
+from rover_planner.telemetry.recorder import Recorder
 
 TARGET = 50_000
 

@@ -17,8 +17,8 @@ import time
 
 import numpy as np
 
-from rover_planner.amended_astar import AmendedAStar
-from rover_planner.route import move_bearings
+from rover_planner.planning.amended_astar import AmendedAStar
+from rover_planner.planning.route import move_bearings
 
 TURN_COST = 4.0  # cells
 

@@ -23,7 +23,7 @@ from pathlib import Path
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from rover_planner.log_reader import LogReader
+from rover_planner.telemetry.log_reader import LogReader
 
 REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent

@@ -26,16 +26,16 @@ from pathlib import Path
 import numpy as np
 
 from rover_planner.common.errors import MissionTransferError, NoRouteError, RoverPlannerError
-from rover_planner.log_analysis import analyse
-from rover_planner.log_reader import LogReader, is_raw
-from rover_planner.log_topics import EVENTS_TOPIC
-from rover_planner.mission import load_mission
-from rover_planner.mission_runner import MissionRun
-from rover_planner.planner import planning_grid, warm_up
-from rover_planner.recorder import Recorder
-from rover_planner.run_log import RunLog
-from rover_planner.sitl_process import SitlProcess
-from rover_planner.vehicle_commands import arm, connect, wait_vehicle
+from rover_planner.mavlink.vehicle_commands import arm, connect, wait_vehicle
+from rover_planner.mission.schema import load_mission
+from rover_planner.operations.mission_runner import MissionRun
+from rover_planner.operations.sitl_process import SitlProcess
+from rover_planner.planning.planner import planning_grid, warm_up
+from rover_planner.telemetry.log_analysis import analyse
+from rover_planner.telemetry.log_reader import LogReader, is_raw
+from rover_planner.telemetry.log_topics import EVENTS_TOPIC
+from rover_planner.telemetry.recorder import Recorder
+from rover_planner.telemetry.run_log import RunLog
 
 REPO = Path(__file__).resolve().parents[1]
 MISSION = REPO / "missions" / "warehouse.yaml"

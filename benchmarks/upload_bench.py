@@ -22,11 +22,11 @@ import time
 from pathlib import Path
 
 from rover_planner.common.errors import MissionTransferError
-from rover_planner.geo import GeoPoint, enu_to_geo
-from rover_planner.mission import load_mission
-from rover_planner.mission_protocol import MissionClient, mission_items
-from rover_planner.vehicle_commands import connect, wait_vehicle
-from rover_planner.waypoint_files import WaypointMission, write_wpl
+from rover_planner.mavlink.mission_protocol import MissionClient, mission_items
+from rover_planner.mavlink.vehicle_commands import connect, wait_vehicle
+from rover_planner.mission.geo import GeoPoint, enu_to_geo
+from rover_planner.mission.schema import load_mission
+from rover_planner.mission.waypoint_files import WaypointMission, write_wpl
 from sitl_stub.link import Impairment, Link
 from sitl_stub.sim import Simulator
 

@@ -1,5 +1,5 @@
 """`python -m rover_planner` is the `rover-planner` command."""
 
-from rover_planner.cli import main
+from rover_planner.cli.main import main
 
 raise SystemExit(main())

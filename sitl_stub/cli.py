@@ -14,10 +14,10 @@ from collections.abc import Sequence
 
 from rover_planner.common.cli_parser import OneLineParser
 from rover_planner.common.errors import LogFileError, RoverPlannerError
-from rover_planner.mission import load_mission
-from rover_planner.recorder import DEFAULT_MAX_BYTES, Recorder
-from rover_planner.run_log import RunLog
-from rover_planner.signing import resolve_key, signing_options, sysid_list
+from rover_planner.mavlink.signing import resolve_key, signing_options, sysid_list
+from rover_planner.mission.schema import load_mission
+from rover_planner.telemetry.recorder import DEFAULT_MAX_BYTES, Recorder
+from rover_planner.telemetry.run_log import RunLog
 from sitl_stub.link import Impairment, Link, parse_url
 from sitl_stub.sim import Simulator
 

@@ -26,9 +26,9 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.rate_limit import RateLimit
-from rover_planner.recorder import Recorder
-from rover_planner.signing import allow_unsigned, signing_timestamp
+from rover_planner.mavlink.rate_limit import RateLimit
+from rover_planner.mavlink.signing import allow_unsigned, signing_timestamp
+from rover_planner.telemetry.recorder import Recorder
 
 Peer = tuple[str, int]
 REORDER_HOLD_S = 0.05

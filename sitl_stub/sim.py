@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.geo import GeoPoint, enu_to_geo, geo_to_enu
-from rover_planner.mission import Mission
+from rover_planner.mission.geo import GeoPoint, enu_to_geo, geo_to_enu
+from rover_planner.mission.schema import Mission
 from sitl_stub.command_server import ACCEPTED, DENIED, FAILED, CommandServer
 from sitl_stub.link import Link
 from sitl_stub.mission_server import NAV_COMMANDS, Item, MissionServer, home_item

@@ -11,8 +11,8 @@ from typing import Any
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.geo import enu_to_geo
-from rover_planner.mission import Mission, parse_mission
+from rover_planner.mission.geo import enu_to_geo
+from rover_planner.mission.schema import Mission, parse_mission
 from sitl_stub.link import Impairment, Link
 from sitl_stub.sim import RATE_HZ, Requester, Simulator
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from conftest import MISSIONS
 
-from rover_planner.waypoint_files import read_waypoint_file
+from rover_planner.mission.waypoint_files import read_waypoint_file
 
 FIELDS = {"algorithm", "connectivity", "turn_cost_m", "length_m", "turns", "heading_change_deg", "cost", "cells",
           "waypoints", "expanded", "plan_ms", "legs_mended", "legs_not_clear", "intrusion_m"}

@@ -9,7 +9,7 @@ import sys
 import pytest
 from conftest import MISSIONS
 
-from rover_planner.log_reader import LogReader
+from rover_planner.telemetry.log_reader import LogReader
 
 PAPER = [str(MISSIONS / f"paper_setup{i}.yaml") for i in (1, 2, 3)]
 FIELDS = ("plan_ms", "expanded", "length_m", "turns", "heading_change_deg", "travel_s", "pivot_s", "driven_m",

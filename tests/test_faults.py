@@ -12,7 +12,7 @@ import pytest
 from conftest import MISSIONS
 from sitl_harness import FLOODER, simulator_thread, wall_mission
 
-from rover_planner.log_reader import LogReader
+from rover_planner.telemetry.log_reader import LogReader
 from sitl_stub.link import Impairment
 from sitl_stub.sim import AUTO, HOLD
 
@@ -82,7 +82,7 @@ def _stub(port: int) -> subprocess.Popen[str]:
 
 @pytest.mark.parametrize("down_s", [1.0, 4.0], ids=["restart within the 3 s", "link lost first"])
 def test_stub_killed_and_restarted_mid_mission_the_planner_starts_again_from_there(tmp_path, down_s):
-    from rover_planner.sitl_process import free_udp_port
+    from rover_planner.operations.sitl_process import free_udp_port
 
     port = free_udp_port()
     log = tmp_path / "reboot.mcap"
@@ -110,9 +110,9 @@ def test_stub_killed_and_restarted_mid_mission_the_planner_starts_again_from_the
 
 def test_a_collision_marks_what_the_rover_ran_into():
     # The obstacle it hit is just ahead of its footprint: known from now on, so the replan avoids it.
-    from rover_planner.mission import load_mission
-    from rover_planner.mission_runner import MissionRun
-    from rover_planner.vehicle_commands import Vehicle
+    from rover_planner.mavlink.vehicle_commands import Vehicle
+    from rover_planner.mission.schema import load_mission
+    from rover_planner.operations.mission_runner import MissionRun
 
     mission = load_mission(MISSIONS / "paper_setup1.yaml")
     run = MissionRun(None, Vehicle(1, 1, 3, 10), mission, mission.planner, mission.grid.blocked * False)
@@ -125,10 +125,10 @@ def test_a_collision_marks_what_the_rover_ran_into():
 def test_a_flood_of_requests_does_not_starve_the_vehicle():
     # One peer sends MISSION_REQUEST_INT and PARAM_REQUEST_LIST as fast as it can; the stub keeps its
     # simulated clock, its heartbeats and its mission protocol for everyone else, and says so once.
-    from rover_planner.geo import GeoPoint
-    from rover_planner.mission_protocol import MissionClient, mission_items
-    from rover_planner.sitl_process import free_udp_port
-    from rover_planner.vehicle_commands import connect, wait_vehicle
+    from rover_planner.mavlink.mission_protocol import MissionClient, mission_items
+    from rover_planner.mavlink.vehicle_commands import connect, wait_vehicle
+    from rover_planner.mission.geo import GeoPoint
+    from rover_planner.operations.sitl_process import free_udp_port
 
     port = free_udp_port()
     stub = _stub(port)

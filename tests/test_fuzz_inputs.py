@@ -17,10 +17,10 @@ from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from rover_planner.common.errors import InputError
-from rover_planner.log_analysis import analyse
-from rover_planner.map_files import load_movingai, load_ros_map
-from rover_planner.mission import parse_mission
-from rover_planner.tlog import import_tlog
+from rover_planner.mission.map_files import load_movingai, load_ros_map
+from rover_planner.mission.schema import parse_mission
+from rover_planner.telemetry.log_analysis import analyse
+from rover_planner.telemetry.tlog import import_tlog
 from sitl_stub.link import Link
 
 FEW = settings(max_examples=max(25, settings.default.max_examples // 6),

@@ -9,7 +9,7 @@ from geographiclib.geodesic import Geodesic
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rover_planner.geo import GeoPoint, cells_to_geo, enu_to_geo, geo_to_enu
+from rover_planner.mission.geo import GeoPoint, cells_to_geo, enu_to_geo, geo_to_enu
 
 
 @settings(max_examples=300, deadline=None)

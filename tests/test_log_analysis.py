@@ -10,9 +10,9 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.log_analysis import analyse, min_clearance
-from rover_planner.log_reader import LogReader
-from rover_planner.recorder import Recorder
+from rover_planner.telemetry.log_analysis import analyse, min_clearance
+from rover_planner.telemetry.log_reader import LogReader
+from rover_planner.telemetry.recorder import Recorder
 
 ORIGIN = (-35.363262, 149.165237)
 
@@ -148,7 +148,7 @@ def test_planner_events_and_map(tmp_path):
     rec = Recorder(tmp_path / "events.mcap")
     for kind, ms in (("plan", 12.5), ("replan", 2.5), ("upload", None), ("replan", 4.0)):
         rec.publish("/planner/events", {"kind": kind, **({"planning_ms": ms} if ms else {})})
-    from rover_planner.foxglove_messages import occupancy_grid
+    from rover_planner.telemetry.foxglove_messages import occupancy_grid
 
     blocked = np.zeros((4, 6), bool)
     blocked[2, 5] = True
@@ -227,7 +227,7 @@ def test_a_damaged_chunk_ends_the_reading_with_an_error_not_a_crash(tmp_path):
 
 
 def test_reordered_and_duplicated_frames_are_not_loss():
-    from rover_planner.log_analysis import _Sequence
+    from rover_planner.telemetry.log_analysis import _Sequence
 
     q = _Sequence()
     q.add([1, 3, 2, 4, 4, 5, 7, 8] + [x % 256 for x in range(9, 600)])

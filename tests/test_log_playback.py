@@ -11,8 +11,8 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from rover_planner.common.errors import InputError, LogFileError, VehicleError
-from rover_planner.log_playback import play
-from rover_planner.recorder import Recorder
+from rover_planner.telemetry.log_playback import play
+from rover_planner.telemetry.recorder import Recorder
 
 T0_NS = 1_700_000_000_000_000_000
 SPAN_S = 1.0

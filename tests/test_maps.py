@@ -11,11 +11,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
-from rover_planner.astar import astar
 from rover_planner.common.errors import MapError
-from rover_planner.grid import inflate
-from rover_planner.map_files import load_movingai, load_ros_map, parse_ascii
-from rover_planner.shapes import circle_mask, polygon_mask, rect_mask, segment_mask
+from rover_planner.mission.map_files import load_movingai, load_ros_map, parse_ascii
+from rover_planner.planning.astar import astar
+from rover_planner.planning.grid import inflate
+from rover_planner.planning.shapes import circle_mask, polygon_mask, rect_mask, segment_mask
 
 
 def test_ascii_last_row_is_south() -> None:

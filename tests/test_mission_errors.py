@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from rover_planner.common.errors import InputError
-from rover_planner.mission import load_mission
+from rover_planner.mission.schema import load_mission
 
 GOOD = """\
 origin: {lat: -35.36, lon: 149.16}
@@ -174,7 +174,7 @@ def test_out_of_memory_is_a_clean_error(tmp_path: Path) -> None:
     path.write_text("origin: {lat: 0, lon: 0}\nmap: {size: [8000, 8000], resolution: 0.1}\nstart: [0, 0]\n"
                     "goal: [7999, 7999]\nplanner: {connectivity: 8}\n")
     script = ("import resource, sys; resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30)); "
-              "from rover_planner.cli import main; sys.exit(main(sys.argv[1:]))")
+              "from rover_planner.cli.main import main; sys.exit(main(sys.argv[1:]))")
     r = subprocess.run([sys.executable, "-c", script, "plan", str(path)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 3, r.stderr
     assert "not enough memory" in r.stderr and "Traceback" not in r.stderr

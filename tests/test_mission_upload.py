@@ -7,9 +7,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl_harness import simulator_thread, wall_mission
 
 from rover_planner.common.errors import MissionTransferError, VehicleError
-from rover_planner.geo import GeoPoint, enu_to_geo
-from rover_planner.mission_protocol import MissionClient, mission_items
-from rover_planner.vehicle_commands import arm, connect, set_mode, wait_vehicle
+from rover_planner.mavlink.mission_protocol import MissionClient, mission_items
+from rover_planner.mavlink.vehicle_commands import arm, connect, set_mode, wait_vehicle
+from rover_planner.mission.geo import GeoPoint, enu_to_geo
 from sitl_stub.link import Impairment
 from sitl_stub.sim import AUTO
 

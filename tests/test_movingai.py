@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from conftest import MOVINGAI
 
-from rover_planner.amended_astar import amended_astar
-from rover_planner.astar import astar
-from rover_planner.map_files import load_movingai
+from rover_planner.mission.map_files import load_movingai
+from rover_planner.planning.amended_astar import amended_astar
+from rover_planner.planning.astar import astar
 
 MAPS = sorted(p.name for p in (MOVINGAI / "maps").glob("*.map")) if (MOVINGAI / "maps").is_dir() else ["absent"]
 

@@ -23,14 +23,14 @@ from conftest import MISSIONS
 from mcap.reader import make_reader
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.foxglove_messages import FOXGLOVE_SCHEMAS
-from rover_planner.log_reader import LogReader, from_vehicle, is_raw
-from rover_planner.mavlink_json import message_json
-from rover_planner.recorder import Recorder
-from rover_planner.sitl_process import SitlProcess
+from rover_planner.mavlink.mavlink_json import message_json
+from rover_planner.operations.sitl_process import SitlProcess
+from rover_planner.telemetry.foxglove_messages import FOXGLOVE_SCHEMAS
+from rover_planner.telemetry.log_reader import LogReader, from_vehicle, is_raw
+from rover_planner.telemetry.recorder import Recorder
 
 MISSION = MISSIONS / "paper_setup2.yaml"  # every route of an empty map crosses a wall: a replan is sure
-SCHEMA_DIR = Path(__file__).resolve().parents[1] / "rover_planner" / "foxglove_schemas"
+SCHEMA_DIR = Path(__file__).resolve().parents[1] / "rover_planner" / "telemetry" / "foxglove_schemas"
 
 
 def _planner(*args: str, timeout: float = 180, **kw) -> subprocess.CompletedProcess[str]:

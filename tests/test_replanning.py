@@ -10,8 +10,8 @@ from dijkstra_oracle import oracle_cost
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rover_planner.amended_astar import AmendedAStar
-from rover_planner.route import move_bearings
+from rover_planner.planning.amended_astar import AmendedAStar
+from rover_planner.planning.route import move_bearings
 
 
 @pytest.mark.parametrize("connectivity", [4, 8])

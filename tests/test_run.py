@@ -14,8 +14,8 @@ import pytest
 from conftest import MISSIONS
 from sitl_harness import simulator_thread, wall_mission
 
-from rover_planner.log_analysis import analyse
-from rover_planner.log_reader import LogReader
+from rover_planner.telemetry.log_analysis import analyse
+from rover_planner.telemetry.log_reader import LogReader
 from sitl_stub.sim import AUTO
 
 

@@ -10,9 +10,9 @@ from dijkstra_oracle import move_allowed, oracle_cost, oracle_tour_cost
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rover_planner.amended_astar import AmendedAStar, amended_astar
-from rover_planner.astar import astar
-from rover_planner.route import route_metrics
+from rover_planner.planning.amended_astar import AmendedAStar, amended_astar
+from rover_planner.planning.astar import astar
+from rover_planner.planning.route import route_metrics
 
 
 @st.composite

@@ -13,9 +13,9 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl_harness import WALL_MISSION, command, wait_for
 
-from rover_planner.geo import enu_to_geo
-from rover_planner.log_reader import LogReader
-from rover_planner.mission import parse_mission
+from rover_planner.mission.geo import enu_to_geo
+from rover_planner.mission.schema import parse_mission
+from rover_planner.telemetry.log_reader import LogReader
 from sitl_stub.link import Link
 from sitl_stub.sim import Simulator
 

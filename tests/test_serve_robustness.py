@@ -12,11 +12,11 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl_harness import FLOODER, command, in_thread, simulator_thread, wall_mission
 
-from rover_planner.geo import enu_to_geo
-from rover_planner.mission import Mission
-from rover_planner.rate_limit import RateLimit
-from rover_planner.service import PlannerService
-from rover_planner.sitl_process import free_udp_port
+from rover_planner.mavlink.rate_limit import RateLimit
+from rover_planner.mission.geo import enu_to_geo
+from rover_planner.mission.schema import Mission
+from rover_planner.operations.service import PlannerService
+from rover_planner.operations.sitl_process import free_udp_port
 from sitl_stub.link import Impairment
 from sitl_stub.sim import Simulator
 

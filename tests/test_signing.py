@@ -15,10 +15,10 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl_harness import WALL_MISSION, simulator_thread
 
-from rover_planner.log_reader import LogReader
-from rover_planner.mission import parse_mission
-from rover_planner.signing import ENV_KEY, passphrase_key, sign_connection
-from rover_planner.vehicle_commands import ROVER_MODES, use_mavlink2
+from rover_planner.mavlink.signing import ENV_KEY, passphrase_key, sign_connection
+from rover_planner.mavlink.vehicle_commands import ROVER_MODES, use_mavlink2
+from rover_planner.mission.schema import parse_mission
+from rover_planner.telemetry.log_reader import LogReader
 
 KEY = passphrase_key("rover-planner test key")
 OTHER = passphrase_key("a stranger's key")
@@ -161,7 +161,7 @@ def _serve(stub_port: int, gcs_port: int, *extra: str) -> subprocess.Popen[str]:
 
 @pytest.mark.parametrize("sysid, allowed", [(255, True), (200, False)])
 def test_serve_signs_what_it_forwards_and_keeps_to_its_allow_list(sysid, allowed):
-    from rover_planner.sitl_process import free_udp_port
+    from rover_planner.operations.sitl_process import free_udp_port
 
     with simulator_thread(parse_mission(WALL_MISSION, "wall.yaml"), speedup=5.0, signing_key=KEY) as sim:
         gcs_port = free_udp_port()

@@ -10,7 +10,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl_harness import command, running_stub, upload, wait_for, wall_mission
 
-from rover_planner.geo import enu_to_geo
+from rover_planner.mission.geo import enu_to_geo
 from sitl_stub.link import Link
 from sitl_stub.sim import RATE_HZ, Simulator
 from sitl_stub.vehicle import Leg, VehicleState, step

@@ -8,7 +8,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl_harness import GCS, load, run_until, wall_mission
 
-from rover_planner.geo import enu_to_geo
+from rover_planner.mission.geo import enu_to_geo
 from sitl_stub.link import Link
 from sitl_stub.sim import AUTO, GUIDED, HOLD, RATE_HZ, Simulator
 
@@ -62,7 +62,7 @@ def test_same_inputs_same_trajectory():
 
 
 def test_no_speed_tunnels_through_a_thin_wall():
-    from rover_planner.mission import parse_mission
+    from rover_planner.mission.schema import parse_mission
 
     mission = parse_mission("origin: {lat: -35.36, lon: 149.16}\nmap: {size: [400, 40], resolution: 0.25}\n"
                             "world: {obstacles: [{rect: [[240, 0], [240, 39]]}]}\nstart: [4, 20]\n"

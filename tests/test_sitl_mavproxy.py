@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from conftest import MISSIONS
 
-from rover_planner.mission import load_mission
+from rover_planner.mission.schema import load_mission
 from sitl_stub.link import Link
 from sitl_stub.sim import HOLD, Simulator
 

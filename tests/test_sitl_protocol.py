@@ -7,7 +7,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl_harness import command, download, running_stub, upload, wait_for, wall_mission
 
-from rover_planner.geo import enu_to_geo
+from rover_planner.mission.geo import enu_to_geo
 from sitl_stub.link import Impairment
 from sitl_stub.mission_server import CAPACITY
 

@@ -13,9 +13,9 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from rover_planner.common.errors import LogFileError
-from rover_planner.log_reader import LogReader, from_vehicle, is_raw, raw_frame, to_vehicle
-from rover_planner.recorder import Recorder
-from rover_planner.tlog import export_tlog, import_tlog
+from rover_planner.telemetry.log_reader import LogReader, from_vehicle, is_raw, raw_frame, to_vehicle
+from rover_planner.telemetry.recorder import Recorder
+from rover_planner.telemetry.tlog import export_tlog, import_tlog
 
 T0_NS = 1_700_000_000_123_456_789  # not a whole microsecond: export truncates it
 STEP_NS = 20_000_321

@@ -6,12 +6,12 @@ import json
 
 from sitl_harness import simulator_thread, wall_mission
 
-from rover_planner.log_reader import LogReader
-from rover_planner.mission_runner import MissionRun
-from rover_planner.param_client import read_params
-from rover_planner.recorder import Recorder
-from rover_planner.run_log import RunLog
-from rover_planner.vehicle_commands import connect, wait_vehicle
+from rover_planner.mavlink.param_client import read_params
+from rover_planner.mavlink.vehicle_commands import connect, wait_vehicle
+from rover_planner.operations.mission_runner import MissionRun
+from rover_planner.telemetry.log_reader import LogReader
+from rover_planner.telemetry.recorder import Recorder
+from rover_planner.telemetry.run_log import RunLog
 
 
 def test_the_vehicles_wp_radius_is_planned_for_not_the_missions(tmp_path):

@@ -14,8 +14,8 @@ from hypothesis import strategies as st
 from pymavlink import mavutil, mavwp
 
 from rover_planner.common.errors import InputError, WaypointFileError
-from rover_planner.geo import GeoPoint
-from rover_planner.waypoint_files import (
+from rover_planner.mission.geo import GeoPoint
+from rover_planner.mission.waypoint_files import (
     WaypointMission,
     read_plan,
     read_waypoint_file,

@@ -1,0 +1,226 @@
+"""The MAVLink mission protocol, ground-station side: upload, verify, download, clear, set current.
+
+Per the MAVLink mission protocol: MISSION_COUNT, then answer each MISSION_REQUEST_INT
+(or legacy MISSION_REQUEST) with MISSION_ITEM_INT (frame GLOBAL_RELATIVE_ALT_INT,
+lat/lon * 1e7) until the vehicle's MISSION_ACK; resend the last message after 1.5 s of
+silence, 5 times at most; re-send an item the vehicle asks for again; ignore stale
+duplicates; stop on a NAK and name it by its MAV_MISSION_RESULT. The autopilot decides
+the numbering, as QGroundControl does it: ArduPilot keeps home at item 0 and the route
+from 1; PX4 and others take the route from 0. Exactly one item carries current = 1.
+
+Example:
+    >>> items = mission_items(GeoPoint(-35.36, 149.16, 584.0), [GeoPoint(-35.3601, 149.16)], ardupilot=True)
+    >>> [(i.seq, i.current, i.frame) for i in items]
+    [(0, 1, 0), (1, 0, 6)]
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from rover_planner.common.errors import MissionTransferError
+from rover_planner.mission.geo import GeoPoint
+
+TIMEOUT_S = 1.5
+RETRIES = 5  # for MISSION_COUNT and the final ACK, as the protocol recommends
+# Once items flow, the vehicle drives the re-requests (ours gives up after 15 s, ArduPilot
+# after a few seconds more): wait as long as it might still be trying.
+ITEM_PATIENCE = 12
+
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One MISSION_ITEM_INT's content."""
+
+    seq: int
+    frame: int
+    command: int
+    current: int
+    x: int  # latitude * 1e7
+    y: int  # longitude * 1e7
+    z: float
+    param1: float = 0.0
+    param2: float = 0.0
+    param3: float = 0.0
+    param4: float = 0.0
+    autocontinue: int = 1
+
+
+@dataclass(frozen=True)
+class TransferReport:
+    """What an upload or download took."""
+
+    items: int
+    bytes: int
+    retries: int
+    seconds: float
+
+
+def mission_items(home: GeoPoint, route: list[GeoPoint], ardupilot: bool = True) -> list[MissionItem]:
+    """NAV_WAYPOINT items for `route` (alt relative to home), with ArduPilot's home item 0 first."""
+    items = []
+    if ardupilot:
+        items.append(MissionItem(0, mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_CMD_NAV_WAYPOINT, 1,
+                                 round(home.lat * 1e7), round(home.lon * 1e7), home.alt))
+    for p in route:
+        items.append(MissionItem(len(items), mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_NAV_WAYPOINT,
+                                 int(not items), round(p.lat * 1e7), round(p.lon * 1e7), p.alt))
+    return items
+
+
+def result_name(result: int) -> str:
+    """MAV_MISSION_RESULT name of a MISSION_ACK type, e.g. 'MAV_MISSION_NO_SPACE'."""
+    entry = mavlink.enums["MAV_MISSION_RESULT"].get(result)
+    return entry.name if entry is not None else f"MAV_MISSION_RESULT {result}"
+
+
+class MissionClient:
+    """Mission transfers with one vehicle over a pymavlink connection."""
+
+    def __init__(self, conn: Any, target_system: int, target_component: int = 1,
+                 progress: Callable[[int, int], None] | None = None) -> None:
+        self.conn = conn
+        self.target = (target_system, target_component)
+        self.progress = progress or (lambda done, total: None)
+
+    def _recv(self, kinds: list[str], timeout: float) -> Any:
+        """The next message of `kinds` from the target vehicle within `timeout` seconds, or None."""
+        deadline = time.monotonic() + timeout
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            msg = self.conn.recv_match(type=kinds, blocking=True, timeout=left)
+            if msg is not None and (msg.get_srcSystem(), msg.get_srcComponent()) == self.target:
+                return msg
+
+    def _send_item(self, item: MissionItem, legacy: bool) -> int:
+        ts, tc = self.target
+        if legacy:
+            msg = self.conn.mav.mission_item_encode(ts, tc, item.seq, item.frame, item.command, item.current,
+                                                    item.autocontinue, item.param1, item.param2, item.param3,
+                                                    item.param4, item.x / 1e7, item.y / 1e7, item.z, 0)
+        else:
+            msg = self.conn.mav.mission_item_int_encode(ts, tc, item.seq, item.frame, item.command, item.current,
+                                                        item.autocontinue, item.param1, item.param2, item.param3,
+                                                        item.param4, item.x, item.y, item.z, 0)
+        self.conn.mav.send(msg)
+        return len(msg.get_msgbuf())
+
+    def upload(self, items: list[MissionItem]) -> TransferReport:
+        """Upload `items`; raises MissionTransferError on a NAK or when the vehicle goes silent
+        (5 timeouts of 1.5 s in a row). The vehicle keeps its old mission in either case."""
+        t0 = time.monotonic()
+        vehicle = self.target[0]
+        retries = silent = 0
+        highest = -1
+        last: MissionItem | None = None  # what to resend on silence: the COUNT, or the last item
+        legacy = False
+        sent = self._count(len(items))
+        while True:
+            msg = self._recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], TIMEOUT_S)
+            if msg is None:
+                silent += 1
+                retries += 1
+                if silent > (RETRIES if highest < 0 or highest == len(items) - 1 else ITEM_PATIENCE):
+                    raise MissionTransferError(
+                        f"vehicle {vehicle} stopped answering the upload: items 0-{highest} of {len(items)} were "
+                        f"sent, the rest were not; the vehicle keeps its old mission")
+                sent += self._count(len(items)) if last is None else self._send_item(last, legacy)
+                continue
+            if getattr(msg, "mission_type", 0) != 0:
+                continue
+            if msg.get_type() == "MISSION_ACK":
+                if msg.type == mavlink.MAV_MISSION_ACCEPTED and highest == len(items) - 1:
+                    return TransferReport(len(items), sent, retries, time.monotonic() - t0)
+                if msg.type == mavlink.MAV_MISSION_ACCEPTED:
+                    continue  # a stale ACK of an earlier transfer
+                raise MissionTransferError(f"vehicle {vehicle} rejected the mission at item {max(highest, 0)} of "
+                                           f"{len(items)}: {result_name(msg.type)}")
+            if not 0 <= msg.seq < len(items):
+                continue
+            silent = 0
+            last, legacy = items[msg.seq], msg.get_type() == "MISSION_REQUEST"
+            sent += self._send_item(last, legacy)
+            if msg.seq > highest:
+                highest = msg.seq
+                self.progress(highest + 1, len(items))
+
+    def verify(self, items: list[MissionItem]) -> None:
+        """Download the mission back and compare it with `items` (positions to 1e-7 degrees)."""
+        got = self.download()
+        if len(got) != len(items):
+            raise MissionTransferError(f"verify: the vehicle holds {len(got)} items, {len(items)} were uploaded")
+        for want, have in zip(items, got, strict=True):
+            if want.seq == 0 and want.frame == mavlink.MAV_FRAME_GLOBAL:
+                continue  # ArduPilot's home: the vehicle answers with its own
+            if (have.command, have.x, have.y) != (want.command, want.x, want.y):
+                raise MissionTransferError(f"verify: item {want.seq} differs: command {have.command} at "
+                                           f"{have.x / 1e7:.7f},{have.y / 1e7:.7f}, uploaded {want.command} at "
+                                           f"{want.x / 1e7:.7f},{want.y / 1e7:.7f}")
+
+    def _count(self, n: int) -> int:
+        msg = self.conn.mav.mission_count_encode(self.target[0], self.target[1], n, 0)
+        self.conn.mav.send(msg)
+        return len(msg.get_msgbuf())
+
+    def clear(self) -> None:
+        """MISSION_CLEAR_ALL, until the vehicle acknowledges it."""
+        for _ in range(RETRIES + 1):
+            self.conn.mav.mission_clear_all_send(*self.target, 0)
+            ack = self._recv(["MISSION_ACK"], TIMEOUT_S)
+            if ack is not None and getattr(ack, "mission_type", 0) == 0:
+                if ack.type != mavlink.MAV_MISSION_ACCEPTED:
+                    raise MissionTransferError(f"vehicle {self.target[0]} refused to clear: {result_name(ack.type)}")
+                return
+        raise MissionTransferError(f"vehicle {self.target[0]} did not acknowledge MISSION_CLEAR_ALL")
+
+    def set_current(self, seq: int, or_later: bool = False) -> None:
+        """Make item `seq` the one the vehicle executes (MISSION_SET_CURRENT until MISSION_CURRENT shows it).
+        `or_later`: a later item counts too, so that a resend never drags a rover that is already driving
+        the mission back along it."""
+        for _ in range(RETRIES + 1):
+            self.conn.mav.mission_set_current_send(*self.target, seq)
+            deadline = time.monotonic() + TIMEOUT_S
+            while time.monotonic() < deadline:
+                msg = self._recv(["MISSION_CURRENT"], deadline - time.monotonic())
+                if msg is not None and (msg.seq == seq or (or_later and msg.seq > seq)):
+                    return
+        raise MissionTransferError(f"vehicle {self.target[0]} did not make item {seq} current")
+
+    def download(self) -> list[MissionItem]:
+        """The vehicle's mission, item by item; raises MissionTransferError when it goes silent."""
+        ts, tc = self.target
+        count = None
+        for _ in range(RETRIES + 1):
+            self.conn.mav.mission_request_list_send(ts, tc, 0)
+            msg = self._recv(["MISSION_COUNT"], TIMEOUT_S)
+            if msg is not None and getattr(msg, "mission_type", 0) == 0:
+                count = msg.count
+                break
+        if count is None:
+            raise MissionTransferError(f"vehicle {ts} did not answer MISSION_REQUEST_LIST")
+        items: dict[int, MissionItem] = {}
+        misses = 0
+        while len(items) < count:
+            seq = next(s for s in range(count) if s not in items)
+            self.conn.mav.mission_request_int_send(ts, tc, seq, 0)
+            msg = self._recv(["MISSION_ITEM_INT"], TIMEOUT_S)
+            if msg is None:
+                misses += 1
+                if misses > RETRIES * max(1, count):
+                    raise MissionTransferError(f"vehicle {ts} stopped answering the download at item {seq} of "
+                                               f"{count}")
+                continue
+            if getattr(msg, "mission_type", 0) == 0 and 0 <= msg.seq < count:
+                items[msg.seq] = MissionItem(msg.seq, msg.frame, msg.command, msg.current, msg.x, msg.y, msg.z,
+                                             msg.param1, msg.param2, msg.param3, msg.param4, msg.autocontinue)
+                self.progress(len(items), count)
+        self.conn.mav.mission_ack_send(ts, tc, mavlink.MAV_MISSION_ACCEPTED, 0)
+        return [items[s] for s in range(count)]

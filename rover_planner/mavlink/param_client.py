@@ -1,0 +1,35 @@
+"""The MAVLink parameter protocol, ground-station side: read named parameters from the vehicle.
+
+PARAM_REQUEST_READ by name (param_index -1), answered by PARAM_VALUE with that param_id;
+a request whose answer does not come within the timeout is sent again, a few times.
+What the vehicle does not answer is left out of the result, so a vehicle without the
+parameter (not an ArduPilot Rover) is told apart from one that answered.
+
+Example (against a running vehicle):
+    read_params(conn, vehicle, ["WP_RADIUS", "WP_PIVOT_ANGLE"])  ->  {"WP_RADIUS": 2.0, "WP_PIVOT_ANGLE": 60.0}
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from rover_planner.mavlink.vehicle_commands import ACK_TIMEOUT_S, RETRIES, Vehicle
+
+
+def read_params(conn: Any, vehicle: Vehicle, names: list[str], timeout_s: float = ACK_TIMEOUT_S,
+                retries: int = RETRIES) -> dict[str, float]:
+    """The vehicle's values of `names` (those it answered for)."""
+    values: dict[str, float] = {}
+    for name in names:
+        for _ in range(retries):
+            conn.mav.param_request_read_send(vehicle.sysid, vehicle.compid, name.encode(), -1)
+            deadline = time.monotonic() + timeout_s
+            while name not in values and time.monotonic() < deadline:
+                msg = conn.recv_match(type="PARAM_VALUE", blocking=True,
+                                      timeout=max(0.01, deadline - time.monotonic()))
+                if msg is not None and msg.get_srcSystem() == vehicle.sysid:
+                    values.setdefault(msg.param_id, float(msg.param_value))
+            if name in values:
+                break
+    return {n: values[n] for n in names if n in values}

@@ -1,0 +1,66 @@
+"""Pictures of a plan: the map, the rover's clearance, start, goals and routes, as PNG.
+
+Example:
+    >>> from rover_planner.mission.schema import parse_mission
+    >>> from rover_planner.planning.planner import plan_mission
+    >>> m = parse_mission("origin: {lat: 52, lon: 4}\\nmap: {size: [6, 4], resolution: 1}\\n"
+    ...                   "start: [0, 0]\\ngoal: [5, 3]", "m.yaml")
+    >>> import tempfile, os; path = os.path.join(tempfile.mkdtemp(), "r.png")
+    >>> render_png(path, m, [plan_mission(m)])
+    >>> open(path, "rb").read(4) == b"\\x89PNG"
+    True
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only: no display on a rover's companion computer or in CI
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.colors import ListedColormap
+
+from rover_planner.common.errors import InputError
+from rover_planner.mission.schema import Mission
+from rover_planner.planning.planner import Plan, planning_grid
+
+_ROUTE_COLOURS = {"amended": "tab:blue", "astar": "tab:orange", "paper": "tab:purple"}
+
+
+def render_png(path: str | Path, mission: Mission, plans: Sequence[Plan]) -> None:
+    """Draw `mission`'s map with each plan's route (several overlay for comparison) into `path`."""
+    grid = mission.grid
+    inflated = planning_grid(grid, mission.vehicle.radius_m)
+    # 0 free, 1 clearance (inflation), 2 known obstacle, 3 obstacle only the world has.
+    layer = np.where(inflated, 1, 0)
+    layer[mission.world.blocked & ~grid.blocked] = 3
+    layer[grid.blocked] = 2
+    cmap = ListedColormap(["white", "#d9d9d9", "#404040", "#e8a0a0"])
+    size = min(12.0, max(4.0, grid.width / 12))
+    fig, ax = plt.subplots(figsize=(size, size * grid.height / grid.width + 0.8))
+    ax.imshow(layer, origin="lower", cmap=cmap, vmin=0, vmax=3, interpolation="nearest",
+              extent=(-0.5, grid.width - 0.5, -0.5, grid.height - 0.5))
+    for plan in plans:
+        c = _ROUTE_COLOURS.get(plan.algorithm, "tab:green")
+        m = plan.metrics
+        ax.plot(plan.cells[:, 0], plan.cells[:, 1], "-", color=c, lw=2,
+                label=f"{plan.algorithm}: {m.length_m:.1f} m, {m.turns} turns")
+        wp = np.array([(w.x, w.y) for w in plan.waypoints])
+        ax.plot(wp[:, 0], wp[:, 1], "o", color=c, ms=5)
+    ax.plot(*mission.start, "s", color="tab:green", ms=10, label="start")
+    goals = np.array(mission.goals)
+    ax.plot(goals[:, 0], goals[:, 1], "*", color="tab:red", ms=14, label="goal")
+    ax.set_title(f"{mission.name} ({grid.width}x{grid.height} cells of {grid.resolution} m)")
+    ax.set_xlabel("x (cells, east)")
+    ax.set_ylabel("y (cells, north)")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=4, fontsize=8, frameon=False)
+    try:
+        fig.savefig(path, dpi=100, bbox_inches="tight")
+    except OSError as e:
+        raise InputError(str(path), "--png", "", f"cannot write image: {e.strerror or e}") from None
+    finally:
+        plt.close(fig)

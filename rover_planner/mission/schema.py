@@ -1,0 +1,354 @@
+"""Mission files: YAML naming a map, a geo-reference, a start pose, goals and settings.
+
+Loading is strict: an unknown field, a wrong type, a missing file, or a start or
+goal off the map or inside an obstacle raises MissionError (or MapError) naming
+the file, the field and the value. The format is documented in docs/missions.md.
+
+Example:
+    >>> m = parse_mission('''
+    ... origin: {lat: 52.0, lon: 4.37}
+    ... map: {size: [10, 10], resolution: 1.0, obstacles: [{segment: [[2, 5], [6, 5]]}]}
+    ... start: [0, 0]
+    ... goal: [7, 6]
+    ... ''', "inline.yaml")
+    >>> m.grid.width, m.goals, m.planner.algorithm, int(m.grid.blocked.sum())
+    (10, [(7, 6)], 'amended', 5)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from rover_planner.common.errors import MissionError
+from rover_planner.mission.geo import GeoPoint
+from rover_planner.mission.map_files import load_movingai, load_ros_map, parse_ascii
+from rover_planner.planning.grid import MAX_CELLS, GridMap
+from rover_planner.planning.shapes import circle_mask, polygon_mask, rect_mask, segment_mask
+
+ALGORITHMS = ("amended", "astar", "paper")
+Cell = tuple[int, int]
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """How to search: algorithm, connectivity, turn cost (None = auto from the vehicle) and limits."""
+
+    algorithm: str = "amended"
+    connectivity: int = 4
+    turn_cost_m: float | None = None
+    heuristic: str = "auto"
+    max_planning_time_s: float = 30.0
+    max_expansions: int = 50_000_000
+
+
+@dataclass(frozen=True)
+class VehicleSettings:
+    """The rover: footprint radius and the ArduPilot Rover parameters that set its turn time."""
+
+    radius_m: float = 0.0
+    speed_m_s: float = 2.0  # WP_SPEED
+    accel_m_s2: float = 1.0  # ATC_ACCEL_MAX
+    pivot_rate_deg_s: float = 60.0  # WP_PIVOT_RATE
+    pivot_angle_deg: float = 60.0  # WP_PIVOT_ANGLE
+    pivot_delay_s: float = 0.0  # WP_PIVOT_DELAY
+    wp_radius_m: float | None = None  # WP_RADIUS; None: half a cell
+
+    def acceptance_radius_m(self, resolution: float) -> float:
+        """WP_RADIUS: `wp_radius_m`, or half a cell of `resolution` (the bundled simulator's default too)."""
+        return self.wp_radius_m if self.wp_radius_m is not None else resolution / 2
+
+
+@dataclass(frozen=True)
+class Mission:
+    """A loaded, validated mission. `grid` is what the planner knows, `world` the ground truth."""
+
+    source: str
+    name: str
+    origin: GeoPoint
+    grid: GridMap
+    world: GridMap
+    start: Cell
+    start_heading: float | None
+    goals: list[Cell]
+    planner: PlannerSettings = PlannerSettings()
+    vehicle: VehicleSettings = VehicleSettings()
+    files: list[Path] = field(default_factory=list)
+
+
+class _Reader:
+    """Typed access to a YAML mapping that names the file and dotted field in every error."""
+
+    def __init__(self, source: str, data: Any, where: str, allowed: set[str]) -> None:
+        self.source = source
+        self.where = where
+        if not isinstance(data, dict):
+            raise MissionError(source, where or None, _show(data), "must be a mapping")
+        for key in data:
+            if key not in allowed:
+                raise MissionError(source, self.at(str(key)), _show(data[key]),
+                                   f"unknown field; expected one of {', '.join(sorted(allowed))}")
+        self.data = data
+
+    def at(self, key: str) -> str:
+        return f"{self.where}.{key}" if self.where else key
+
+    def fail(self, key: str, reason: str) -> MissionError:
+        return MissionError(self.source, self.at(key), _show(self.data.get(key)), reason)
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def number(self, key: str, default: float | None = None, *, lo: float | None = None,
+               hi: float | None = None, positive: bool = False) -> float:
+        value = self.data.get(key, default)
+        if value is None:
+            raise self.fail(key, "is required")
+        if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
+            raise self.fail(key, "must be a number")
+        if positive and value <= 0:
+            raise self.fail(key, "must be > 0")
+        if lo is not None and hi is not None and not lo <= value <= hi:
+            raise self.fail(key, f"must be between {lo:g} and {hi:g}")
+        if lo is not None and value < lo:
+            raise self.fail(key, f"must be >= {lo:g}")
+        return float(value)
+
+    def integer(self, key: str, default: int, *, choices: tuple[int, ...] | None = None, lo: int = 1) -> int:
+        value = self.data.get(key, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            hint = " (YAML reads 5e7 as text: write 50000000)" if isinstance(value, str) else ""
+            raise self.fail(key, "must be a whole number" + hint)
+        if choices and value not in choices:
+            raise self.fail(key, f"must be one of {', '.join(map(str, choices))}")
+        if value < lo:
+            raise self.fail(key, f"must be >= {lo}")
+        return value
+
+    def text(self, key: str, default: str | None = None, *, choices: tuple[str, ...] | None = None) -> str:
+        value = self.data.get(key, default)
+        if not isinstance(value, str):
+            raise self.fail(key, "must be a string" if key in self.data else "is required")
+        if choices and value not in choices:
+            raise self.fail(key, f"must be one of {', '.join(choices)}")
+        return value
+
+    def sub(self, key: str, allowed: set[str]) -> _Reader:
+        return _Reader(self.source, self.data.get(key, {}), self.at(key), allowed)
+
+
+def _show(value: Any) -> str:
+    if value is None:
+        return ""
+    text = repr(value) if isinstance(value, str) else str(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _points(r: _Reader, key: str, value: Any, count: int | None) -> list[tuple[float, float]]:
+    ok = isinstance(value, list) and (count is None or len(value) == count) and all(
+        isinstance(p, list) and len(p) == 2
+        and all(isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v) for v in p)
+        for p in value
+    )
+    if not ok:
+        n = "a point" if count == 1 else f"{count} points" if count else "a list of points"
+        raise MissionError(r.source, key, _show(value[0] if count == 1 and isinstance(value, list) else value),
+                           f"must be {n} [x, y] of finite numbers, in cells")
+    return [(float(x), float(y)) for x, y in value]
+
+
+def _obstacle_mask(r: _Reader, items: Any, shape: tuple[int, int], where: str) -> np.ndarray:
+    if not isinstance(items, list):
+        raise MissionError(r.source, where, _show(items), "must be a list of shapes")
+    mask = np.zeros(shape, dtype=bool)
+    for i, item in enumerate(items):
+        at = f"{where}[{i}]"
+        if not (isinstance(item, dict) and len(item) == 1):
+            raise MissionError(r.source, at, _show(item), "must be one of {segment: ..}, {rect: ..}, {polygon: ..}, "
+                               "{circle: {center: [x, y], radius: r}}")
+        (kind, value), = item.items()
+        key = f"{at}.{kind}"
+        if kind == "segment":
+            mask |= segment_mask(shape, *_points(r, key, value, 2))
+        elif kind == "rect":
+            mask |= rect_mask(shape, *_points(r, key, value, 2))
+        elif kind == "polygon":
+            pts = _points(r, key, value, None)
+            if len(pts) < 3:
+                raise MissionError(r.source, key, _show(value), "a polygon needs at least 3 points")
+            mask |= polygon_mask(shape, pts)
+        elif kind == "circle":
+            c = _Reader(r.source, value, key, {"center", "radius"})
+            if "center" not in c.data:
+                raise c.fail("center", "is required: [x, y] in cells")
+            centre = _points(r, f"{key}.center", [c.data["center"]], 1)[0]
+            mask |= circle_mask(shape, centre, c.number("radius", lo=0.0))
+        else:
+            raise MissionError(r.source, at, kind, "unknown shape; use segment, rect, polygon or circle")
+    return mask
+
+
+_MAP_FIELDS = {"size", "ascii", "file", "resolution", "unknown", "obstacles"}
+
+
+def _load_map(r: _Reader, base: Path, resolution_hint: float | None) -> tuple[np.ndarray, float, list[Path]]:
+    """The occupancy of a `map` (or `world`) section and its resolution."""
+    sources = [k for k in ("size", "ascii", "file") if r.has(k)]
+    if len(sources) != 1:
+        raise MissionError(r.source, r.where, ", ".join(sources) or "none",
+                           "give exactly one of size, ascii or file")
+    files: list[Path] = []
+    resolution = r.number("resolution", positive=True) if r.has("resolution") else resolution_hint
+    if r.has("size"):
+        size = r.data["size"]
+        if not (isinstance(size, list) and len(size) == 2
+                and all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in size)):
+            raise r.fail("size", "must be [width, height] in cells")
+        if size[0] * size[1] > MAX_CELLS:
+            raise r.fail("size", f"more than the {MAX_CELLS} cells a map may have")
+        blocked = np.zeros((size[1], size[0]), dtype=bool)
+    elif r.has("ascii"):
+        blocked = parse_ascii(r.text("ascii"), r.source, r.at("ascii"))
+    else:
+        path = (base / r.text("file")).resolve()
+        if not path.is_file():
+            raise r.fail("file", f"file not found ({path})")
+        files.append(path)
+        if path.suffix in (".yaml", ".yml"):
+            ros = load_ros_map(path)
+            if resolution is not None and abs(resolution - ros.resolution) > 1e-9:
+                raise r.fail("resolution", f"differs from the ROS map's resolution {ros.resolution}")
+            resolution = ros.resolution
+            files.append((path.parent / yaml.safe_load(path.read_text())["image"]).resolve())
+            unknown = r.text("unknown", "blocked", choices=("blocked", "free"))
+            blocked = ros.blocked | ros.unknown if unknown == "blocked" else ros.blocked
+        elif path.suffix == ".map":
+            blocked = load_movingai(path)
+        else:
+            raise r.fail("file", "expected a ROS map_server .yaml or a Moving AI .map")
+    if resolution is None:
+        raise r.fail("resolution", "is required (metres per cell)")
+    if r.has("unknown") and not (r.has("file") and str(r.data["file"]).endswith((".yaml", ".yml"))):
+        raise r.fail("unknown", "only applies to ROS map_server maps")
+    if r.has("obstacles"):
+        blocked = blocked | _obstacle_mask(r, r.data["obstacles"], blocked.shape, r.at("obstacles"))
+    return blocked, resolution, files
+
+
+def _cell(r: _Reader, key: str, value: Any, grid: GridMap) -> Cell:
+    if not (isinstance(value, list) and len(value) == 2 and all(isinstance(v, int) and not isinstance(v, bool)
+                                                                 for v in value)):
+        raise MissionError(r.source, key, _show(value), "must be a cell [x, y] of whole numbers")
+    x, y = value
+    if not grid.contains(x, y):
+        raise MissionError(r.source, key, _show(value), f"outside the {grid.width}x{grid.height} map")
+    if grid.blocked[y, x]:
+        raise MissionError(r.source, key, _show(value), "inside an obstacle")
+    return x, y
+
+
+_TOP_FIELDS = {"name", "description", "origin", "map", "world", "start", "start_heading", "goal", "goals",
+               "planner", "vehicle"}
+
+
+def parse_mission(text: str, source: str, base: Path | None = None) -> Mission:
+    """Parse and validate mission YAML `text`; `base` resolves relative map paths."""
+    base = base or Path.cwd()
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark else None
+        detail = getattr(e, "problem", None) or str(e).splitlines()[0]  # a ReaderError has no `problem`
+        raise MissionError(source, where, "", f"not valid YAML: {detail}") from None
+    if data is None:
+        raise MissionError(source, None, "", "the file is empty; a mission needs origin, map, start and goal")
+    r = _Reader(source, data, "", _TOP_FIELDS)
+
+    o = r.sub("origin", {"lat", "lon", "alt"})
+    if not r.has("origin"):
+        raise r.fail("origin", "is required: {lat, lon, alt} of the south-west corner of cell (0, 0)")
+    origin = GeoPoint(o.number("lat", lo=-90, hi=90), o.number("lon", lo=-180, hi=180), o.number("alt", 0.0))
+
+    if not r.has("map"):
+        raise r.fail("map", "is required")
+    blocked, resolution, files = _load_map(r.sub("map", _MAP_FIELDS), base, None)
+    grid = GridMap(blocked, resolution)
+    world = grid
+    if r.has("world"):
+        w = r.sub("world", _MAP_FIELDS)
+        if any(w.has(k) for k in ("size", "ascii", "file")):
+            true_blocked, true_res, more = _load_map(w, base, resolution)
+            files += more
+            if true_blocked.shape != blocked.shape:
+                h, wd = true_blocked.shape
+                raise MissionError(source, "world", f"{wd}x{h} cells", f"must match the map's {grid.width}x"
+                                   f"{grid.height} cells")
+            if abs(true_res - resolution) > 1e-9:
+                raise w.fail("resolution", f"must match the map's {resolution} m per cell")
+        else:
+            if w.has("resolution") or w.has("unknown"):
+                raise w.fail("resolution" if w.has("resolution") else "unknown",
+                             "only with a world of its own (size, ascii or file); obstacles share the map's grid")
+            true_blocked = blocked | _obstacle_mask(w, w.data.get("obstacles", []), blocked.shape, w.at("obstacles"))
+        world = GridMap(true_blocked, resolution)
+
+    if not r.has("start"):
+        raise r.fail("start", "is required: the rover's cell [x, y]")
+    start = _cell(r, "start", r.data["start"], grid)
+    heading = r.number("start_heading") if r.has("start_heading") else None
+    if heading is not None:
+        heading %= 360.0
+    if r.has("goal") == r.has("goals"):
+        raise MissionError(source, "goal", "", "give exactly one of goal: [x, y] or goals: [[x, y], ...]")
+    raw_goals = [r.data["goal"]] if r.has("goal") else r.data["goals"]
+    if not isinstance(raw_goals, list) or not raw_goals:
+        raise r.fail("goals", "must be a non-empty list of cells")
+    key = "goal" if r.has("goal") else "goals"
+    goals = [_cell(r, key if r.has("goal") else f"goals[{i}]", g, grid) for i, g in enumerate(raw_goals)]
+
+    p = r.sub("planner", {"algorithm", "connectivity", "turn_cost_m", "heuristic", "max_planning_time_s",
+                          "max_expansions"})
+    turn = p.data.get("turn_cost_m", "auto")
+    planner = PlannerSettings(
+        algorithm=p.text("algorithm", "amended", choices=ALGORITHMS),
+        connectivity=p.integer("connectivity", 4, choices=(4, 8)),
+        turn_cost_m=None if turn == "auto" else p.number("turn_cost_m", lo=0.0),
+        heuristic=p.text("heuristic", "auto", choices=("auto", "euclidean", "manhattan", "octile")),
+        max_planning_time_s=p.number("max_planning_time_s", 30.0, positive=True),
+        max_expansions=p.integer("max_expansions", 50_000_000),
+    )
+    if planner.heuristic == "manhattan" and planner.connectivity == 8:
+        raise p.fail("heuristic", "over-estimates on 8-connected grids; use octile or auto")
+    v = r.sub("vehicle", {"radius_m", "speed_m_s", "accel_m_s2", "pivot_rate_deg_s", "pivot_angle_deg",
+                          "pivot_delay_s", "wp_radius_m"})
+    vehicle = VehicleSettings(
+        radius_m=v.number("radius_m", 0.0, lo=0.0),
+        speed_m_s=v.number("speed_m_s", 2.0, positive=True),
+        accel_m_s2=v.number("accel_m_s2", 1.0, positive=True),
+        pivot_rate_deg_s=v.number("pivot_rate_deg_s", 60.0, positive=True),
+        pivot_angle_deg=v.number("pivot_angle_deg", 60.0, lo=0.0, hi=180.0),
+        pivot_delay_s=v.number("pivot_delay_s", 0.0, lo=0.0),
+        wp_radius_m=v.number("wp_radius_m", positive=True) if v.has("wp_radius_m") else None,
+    )
+    name = r.text("name", Path(source).stem)
+    if r.has("description"):
+        r.text("description")
+    return Mission(source, name, origin, grid, world, start, heading, goals, planner, vehicle, files)
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Read and validate the mission file at `path`."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise MissionError(str(path), None, "", "mission file not found") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise MissionError(str(path), None, "", f"cannot read mission file: {e}") from None
+    mission = parse_mission(text, str(path), path.parent)
+    return Mission(**{**mission.__dict__, "files": [path.resolve(), *mission.files]})

@@ -1,0 +1,92 @@
+"""One mission driven end to end over MAVLink: the bundled simulator started when no vehicle is named,
+the link recorded, the run followed to its last goal, and everything closed again; `run` and `compare`
+both drive this way.
+
+On an error or Ctrl-C the rover is told to HOLD, the error goes into the log, and it is raised again
+(a simulator that died is reported as such, with its last words).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from rover_planner.common.errors import LinkLostError, RoverPlannerError
+from rover_planner.mavlink.signing import sign_connection
+from rover_planner.mavlink.vehicle_commands import connect, request_message, wait_vehicle
+from rover_planner.mission.schema import Mission, PlannerSettings
+from rover_planner.operations.mission_runner import MissionRun, RunSummary, known_grid
+from rover_planner.operations.sitl_process import SitlProcess
+from rover_planner.telemetry.recorder import Recorder
+from rover_planner.telemetry.run_log import RunLog
+
+
+@dataclass(frozen=True)
+class DriveOptions:
+    """How to reach the vehicle and how long to wait for it."""
+
+    connect_url: str | None = None  # None: start the bundled simulator
+    speedup: float = 20.0
+    gcs_sysid: int = 255
+    wait_s: float = 10.0
+    timeout_s: float = 600.0
+    signing_key: bytes | None = None  # sign the link (and the simulator started, with the same key)
+
+
+def vehicle_link(url: str, gcs_sysid: int, wait_s: float, rec: Recorder | None,
+                 signing_key: bytes | None = None) -> tuple[Any, Any]:
+    """Connect, record the link, find the vehicle, and ask it for its AUTOPILOT_VERSION (for the log; asked
+    with or without one, so that recording does not change what goes over the link)."""
+    conn = connect(url, gcs_sysid)
+    if signing_key is not None:
+        sign_connection(conn, signing_key)
+    if rec is not None:
+        rec.attach(conn, "vehicle", url)
+    try:
+        vehicle = wait_vehicle(conn, wait_s)
+    except RoverPlannerError:
+        conn.close()
+        raise
+    request_message(conn, vehicle, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+    return conn, vehicle
+
+
+def drive(mission: Mission, mission_path: Path, settings: PlannerSettings, known: str, log: RunLog,
+          options: DriveOptions = DriveOptions(), show: Callable[[str], None] | None = None) -> RunSummary:
+    """Plan, upload, arm, AUTO and follow `mission` to its last goal, replanning on what the rover sees."""
+    sitl = None if options.connect_url else SitlProcess(mission_path, options.speedup, signing_key=options.signing_key)
+    url = options.connect_url or sitl.url  # type: ignore[union-attr]
+    conn = None
+    run = None
+    try:
+        conn, vehicle = vehicle_link(url, options.gcs_sysid, options.wait_s, log.recorder, options.signing_key)
+        alive = (lambda: sitl.exited() is None) if sitl is not None else (lambda: True)
+        run = MissionRun(conn, vehicle, mission, settings, known_grid(mission, known), timeout_s=options.timeout_s,
+                         alive=alive, show=show, log=log)
+        summary = run.run()
+    except KeyboardInterrupt:
+        if run is not None:
+            run.hold()
+        log.event("interrupted", "warning", "interrupted (Ctrl-C); the rover is told to HOLD")
+        raise
+    except RoverPlannerError as e:
+        if run is not None:
+            run.hold()
+        err = e
+        if sitl is not None and sitl.exited() not in (None, 0):
+            err = LinkLostError(f"the simulator exited with code {sitl.exited()}: {sitl.error()}")
+        log.event("error", "error", str(err))
+        raise err from None
+    finally:
+        if run is not None:
+            log.grid(run.known, now=True)  # the grid as it ended, discoveries of the last second included
+        if conn is not None:
+            conn.close()
+        if sitl is not None:
+            sitl.stop()
+    log.event("done", "info", f"goal reached: {summary.travel_s:.1f} s travel, {summary.distance_m:.1f} m")
+    return summary

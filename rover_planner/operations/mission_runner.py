@@ -1,0 +1,565 @@
+"""The main job: plan, upload, arm, AUTO, then follow the rover live and replan around what it sees.
+
+The planner keeps its own occupancy grid (what it knows of the map, plus every cell a
+lidar report hits). When the rest of the route crosses a newly blocked cell (after
+inflation by the rover radius), it replans from the rover's cell and heading with the
+same algorithm, uploads the new route (the vehicle swaps it in atomically and starts
+it at item 1) and carries on. It ends when the last goal is reached, when no route is
+left (NoRouteError), or when the vehicle stops answering (LinkLostError).
+
+Every message from the vehicle is observed as it arrives, through pymavlink's message
+hooks, whoever is waiting for what: a lidar report, a waypoint reached or a collision
+that comes in during an upload or a command's wait is not lost to it. Observing only
+updates state and raises flags; acting on them (replan, recover) happens between
+messages in `act()`, never inside another transfer.
+
+It beats a ground station's HEARTBEAT at 1 Hz, also while an upload or a command
+waits (pymavlink's idle hooks). Three seconds without the vehicle's is reported as a
+lost link, and the run waits for it (up to `link_timeout_s`); an upload cut short by
+the loss is not an error. When the vehicle is heard again, the mission it holds is
+verified (re-planned from where the rover is and re-uploaded if it is not the one
+meant) and AUTO resumed, since a GCS failsafe may have put the rover in HOLD meanwhile.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from rover_planner.common.errors import LinkError, LinkLostError, MissionTransferError, RoverPlannerError
+from rover_planner.mavlink.mission_protocol import TIMEOUT_S, MissionClient, mission_items
+from rover_planner.mavlink.param_client import read_params
+from rover_planner.mavlink.vehicle_commands import ROVER_MODES, Vehicle, arm, command, set_mode
+from rover_planner.mission.geo import GeoPoint, cells_to_geo, geo_to_enu
+from rover_planner.mission.schema import Mission, PlannerSettings
+from rover_planner.planning.grid import GridMap, inflate
+from rover_planner.planning.obstacle_map import cells_hit, obstacle_points, off_known
+from rover_planner.planning.planner import home_point, plan_route
+from rover_planner.planning.route import route_metrics
+from rover_planner.telemetry.run_log import RunLog
+
+# Range in whole cm, position in 1e-7 deg, the pose carried forward between reports: a few cm.
+SENSING_TOLERANCE_M = 0.05
+STALE_POSE_S = 0.25  # a lidar report is placed from a pose at most this old: 10 Hz asked, one lost at most
+LINK_LOST_S = 3.0  # heartbeats come at 1 Hz: three missed in a row is a lost link
+GCS_HEARTBEAT_S = 1.0
+# Stopping first: an obstacle on the route nearer than the rover drives while a replan is planned and
+# uploaded (as long as the slowest of the last UPLOADS_SEEN took, or one lost frame's timeout on a link that
+# loses frames; in the vehicle's time however fast its clock runs) plus its stopping distance gets a HOLD
+# before the replan, resent every STOP_RESEND_S until acknowledged. On a clean link uploads take
+# milliseconds and the rover replans on the move.
+UPLOADS_SEEN = 5
+LOSSY = 0.005  # a link losing more than this share of the vehicle's frames (pymavlink's sequence count)
+STOP_RESEND_S = 0.1
+STOP_RETRIES = 20
+
+
+@dataclass
+class RunSummary:
+    """What the run did, for the closing summary."""
+
+    travel_s: float = 0.0
+    distance_m: float = 0.0
+    turns: int = 0
+    replans: int = 0
+    collisions: int = 0
+    planning_ms: float = 0.0
+    uploads: int = 0
+    waypoints_reached: list[tuple[int, int]] = field(default_factory=list)
+
+
+@dataclass
+class _Route:
+    cells: np.ndarray
+    marks: np.ndarray  # marks[s]: index into cells of mission item s (marks[0]: the start, home's place)
+
+
+class MissionRun:
+    """One mission, driven on `vehicle` over `conn`; `alive()` says whether a child simulator still runs."""
+
+    def __init__(self, conn: Any, vehicle: Vehicle, mission: Mission, settings: PlannerSettings, known: np.ndarray,
+                 *, link_timeout_s: float = 60.0, timeout_s: float = 600.0,
+                 alive: Callable[[], bool] = lambda: True, show: Callable[[str], None] | None = None,
+                 log: RunLog | None = None) -> None:
+        self.conn = conn
+        self.vehicle = vehicle
+        self.mission = mission
+        self.settings = settings
+        self.known = known.copy()
+        # Kept up to date around each new obstacle, not recomputed for the whole map per report.
+        self.inflated = inflate(self.known, mission.vehicle.radius_m / mission.grid.resolution)
+        self.link_timeout_s = link_timeout_s  # give up after this long without the vehicle
+        self.link_lost = False
+        self.items: list[Any] = []  # the mission as last uploaded
+        self.armed = False  # as the vehicle's HEARTBEAT says
+        self.mode: int | None = None  # the vehicle's custom mode, as its HEARTBEAT says
+        self.boot_offset_s = 0.0  # vehicle time before its last reboot, so that travel time adds up
+        self.timeout_s = timeout_s
+        self.alive = alive
+        self.show = show or _progress_line
+        self.log = log or RunLog(None, mission)
+        self.client = MissionClient(conn, vehicle.sysid, vehicle.compid)
+        self.summary = RunSummary()
+        self.goals = list(mission.goals)
+        self.res = mission.grid.resolution
+        self.position: tuple[float, float] | None = None
+        self.velocity = (0.0, 0.0)  # m/s east, north
+        self.position_t = 0.0  # simulated time of `position`
+        self.heading = mission.start_heading
+        self.yaw_rate = 0.0  # deg/s, clockwise
+        self.heading_t = 0.0
+        self.sim_time_s = 0.0
+        self.started_s: float | None = None
+        self.current = 0
+        self.route: _Route | None = None
+        self.last_heartbeat = time.monotonic()
+        self.last_beat = 0.0  # when we last sent our own
+        self.position_seen = self.attitude_seen = 0.0  # wall times of the last position and attitude
+        self.clock_rate = 1.0  # vehicle seconds per wall second (a simulator may run faster)
+        self._clock_mark: tuple[float, float] | None = None  # (wall, vehicle) where the rate was last measured
+        self.replan_s: list[float] = []  # wall seconds of the last plans with their uploads
+        # Flags raised while observing, acted on by act():
+        self.blocked = False  # the route crosses a newly seen obstacle
+        self.collided = False
+        self.recover_why: str | None = None  # "link back" or "vehicle rebooted"
+        if conn is not None:
+            conn.message_hooks.append(lambda _conn, msg: self._on_message(msg))
+            conn.idle_hooks.append(lambda _conn: self._keep_link(time.monotonic()))
+
+    # --- planning ----------------------------------------------------------------------
+
+    def _here(self) -> tuple[int, int]:
+        if self.position is None:
+            return self.mission.start
+        h, w = self.known.shape
+        x = min(max(int(self.position[0] // self.res), 0), w - 1)
+        y = min(max(int(self.position[1] // self.res), 0), h - 1)
+        return x, y
+
+    def plan_and_upload(self) -> None:
+        """Plan from the rover's cell and heading to the remaining goals; upload it as the mission."""
+        self.log.grid(self.known, now=True)
+        t0 = time.perf_counter()
+        start = self._here()
+        grid = GridMap(self.known, self.res)
+        replan = self.route is not None
+        try:
+            plan = plan_route(grid, start, self.goals, self.heading, self.settings, self.mission.vehicle,
+                              self.position)
+        except RoverPlannerError as e:
+            self.log.event("error", "error", f"{'replan' if replan else 'plan'} from {start}: {e}")
+            raise
+        ms = (time.perf_counter() - t0) * 1000.0
+        self.summary.planning_ms += ms
+        kind = "replan" if replan else "plan"
+        cells, marks, metrics, drive = plan.cells, plan.marks, plan.metrics, plan.drive
+        mended = f", waypoints re-chosen {drive.repaired}x for the vehicle" if drive.repaired else ""
+        self.log.event(kind, "info", f"{kind} from {start}: {len(marks) - 1} waypoints, {metrics.length_m:.1f} m, "
+                       f"{metrics.turns} turns, {plan.expanded} expansions in {ms:.1f} ms{mended}", planning_ms=ms,
+                       expanded=plan.expanded, length_m=metrics.length_m, turns=metrics.turns,
+                       waypoints=len(marks) - 1, start=list(start), **drive.figures())
+        if drive.faults:
+            self.log.event("route_not_clear", "warning", f"{kind} from {start}: {drive.warning()}",
+                           **drive.figures())
+        self.route = _Route(cells, marks)
+        self.log.route(cells, cells[marks])
+        points = cells_to_geo(self.mission.origin, cells[marks[1:]], self.res)
+        items = mission_items(home_point(self.mission), [GeoPoint(p.lat, p.lon, 0.0) for p in points],
+                              self.vehicle.ardupilot)
+        self.items = items  # what the vehicle should hold: if the upload is cut short, recovery sees it does not
+        report = self.client.upload(items)
+        self.replan_s = [*self.replan_s[1 - UPLOADS_SEEN:], ms / 1000.0 + report.seconds]
+        self.log.event("upload", "info", f"uploaded {report.items} items ({report.retries} retries) in "
+                       f"{report.seconds:.2f} s", items=report.items, retries=report.retries, seconds=report.seconds,
+                       bytes=report.bytes)
+        self.summary.uploads += 1
+        self.current = 1
+
+    # --- following ---------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Ask for telemetry at the lidar's rate, plan, upload, arm and switch to AUTO."""
+        self.prepare()
+        self.plan_and_upload()
+        arm(self.conn, self.vehicle)
+        set_mode(self.conn, self.vehicle, "AUTO")
+
+    def go_to(self, goals: list[tuple[int, int]]) -> None:
+        """New goals: plan from where the rover is, upload, AUTO (the vehicle starts the route at item 1)."""
+        self.goals = list(goals)
+        try:
+            self.plan_and_upload()
+            set_mode(self.conn, self.vehicle, "AUTO")
+        except RoverPlannerError:
+            self.goals = []
+            raise
+
+    @property
+    def pose_seen(self) -> float:
+        """The older of the last position's and the last attitude's wall times (0: not both heard yet)."""
+        return min(self.position_seen, self.attitude_seen)
+
+    @property
+    def done(self) -> bool:
+        return not self.goals
+
+    def run(self) -> RunSummary:
+        """Drive the mission to the last goal; raises NoRouteError, LinkLostError or MissionTransferError."""
+        self.start()
+        self.last_heartbeat = time.monotonic()
+        if not self.follow(self.timeout_s):
+            raise LinkLostError(f"the mission did not finish within {self.timeout_s:g} s")
+        self.summary.travel_s = self.sim_time_s - (self.started_s or 0.0)
+        self.summary.turns = route_metrics(np.array([self.mission.start, *self.summary.waypoints_reached]),
+                                           self.res, 0.0, None).turns if self.summary.waypoints_reached else 0
+        self.show(self._status() + "\n")
+        return self.summary
+
+    def follow(self, timeout_s: float) -> bool:
+        """Follow the rover, replanning as it goes, until the last goal (True) or `timeout_s` wall seconds
+        (False); beats the GCS heartbeat and watches the vehicle's."""
+        wall0 = time.monotonic()
+        last_show = 0.0
+        while not self.done:
+            now = time.monotonic()
+            if now - wall0 > timeout_s:
+                return False
+            if not self.alive():
+                raise LinkLostError("the simulator exited")
+            if now - self.last_heartbeat > self.link_timeout_s:
+                raise LinkLostError(f"no heartbeat from vehicle {self.vehicle.sysid} for {self.link_timeout_s:g} s")
+            self.conn.recv_match(blocking=True, timeout=0.1)  # what arrives is observed by the message hook
+            self.act()
+            if now - last_show > 0.5:
+                last_show = now
+                self.show(self._status())
+        return True
+
+    def _on_message(self, msg: Any) -> None:
+        if msg.get_type() != "BAD_DATA":
+            self.observe(msg)
+        self._keep_link(time.monotonic())
+
+    def observe(self, msg: Any) -> None:
+        """Take one message from the vehicle into account (others are ignored): state, flags and log
+        entries only, never a MAVLink exchange, since it runs inside whatever transfer is receiving."""
+        if msg.get_srcSystem() != self.vehicle.sysid:
+            return
+        kind = msg.get_type()
+        if kind == "HEARTBEAT":
+            self.last_heartbeat = time.monotonic()
+            self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            self.mode = msg.custom_mode
+            if self.link_lost:
+                self.link_lost = False
+                self.recover_why = "link back"
+        elif kind == "GLOBAL_POSITION_INT":
+            self._position(msg)
+        elif kind == "ATTITUDE":
+            self.heading = math.degrees(msg.yaw) % 360.0
+            self.yaw_rate = math.degrees(msg.yawspeed)
+            self.heading_t = msg.time_boot_ms / 1000.0
+            self.attitude_seen = time.monotonic()
+        elif kind == "OBSTACLE_DISTANCE" and self.pose_seen > 0.0:  # placed only from a pose heard
+            self._obstacles(msg)
+        elif kind == "MISSION_CURRENT":
+            self.current = msg.seq
+            self._passed(msg)
+        elif kind == "MISSION_ITEM_REACHED":
+            self._reached(msg.seq)
+        elif kind == "STATUSTEXT" and msg.text.startswith("Mission complete"):
+            self.mode = ROVER_MODES["HOLD"]  # as ArduPilot Rover does at the end of a mission
+        elif kind == "STATUSTEXT" and msg.text.startswith("collision at") and not self.done:
+            self.summary.collisions += 1
+            self.log.event("collision", "error", msg.text)
+            self._bumped()
+            self.collided = True
+
+    def act(self) -> None:
+        """Do what the messages observed call for: recover once the vehicle is back (or has rebooted),
+        replan after a collision or when the route crosses a new obstacle. A transfer cut short by a lost
+        link is retried when the link is back."""
+        if self.link_lost:
+            return
+        if self.done:
+            self.blocked = self.collided = False
+            self.recover_why = None
+            return
+        try:
+            if self.recover_why is not None:
+                why, self.recover_why = self.recover_why, None
+                self.blocked = self.collided = False  # recovery plans afresh if the mission must change
+                self._recover(why)
+            elif self.collided or self.blocked:
+                resume = self.collided
+                if self.blocked and self._blocked_ahead_m() < self._stop_horizon_m():
+                    self.log.event("stop", "info", "HOLD: an obstacle on the route is nearer than the rover "
+                                   "would drive before the replan is in")
+                    set_mode(self.conn, self.vehicle, "HOLD", timeout_s=STOP_RESEND_S, retries=STOP_RETRIES)
+                    self.mode, resume = ROVER_MODES["HOLD"], True
+                self.blocked = self.collided = False
+                self._replan(resume)
+        except LinkError:
+            if not (self.link_lost or self.recover_why):
+                raise
+            self.log.event("transfer_cut", "warning", "a transfer cut short by the lost link: retried when it is back")
+            self.recover_why = self.recover_why or "link back"
+
+    def _bumped(self) -> None:
+        """A collision is an obstacle report too: what the rover ran into lies just ahead of its footprint,
+        unseen by the lidar (between two rays, or its reports lost). Without this the replan drives into it
+        again."""
+        if self.position is None:
+            return
+        h = math.radians(self.heading or 0.0)
+        here = self._here()
+        cells = []
+        for reach in (self.mission.vehicle.radius_m + 0.5 * self.res, self.mission.vehicle.radius_m + self.res):
+            point = np.array([[self.position[0] + reach * math.sin(h), self.position[1] + reach * math.cos(h)]])
+            cells += [c for c in cells_hit(point, self.res, self.known.shape).tolist() if tuple(c) != here]
+        if cells:
+            new = np.unique(np.array(cells), axis=0)
+            self.known[new[:, 1], new[:, 0]] = True
+            self._inflate_around(new)
+            self.log.grid(self.known)
+
+    # --- the link --------------------------------------------------------------------------
+
+    def _keep_link(self, now: float) -> None:
+        """Beat our HEARTBEAT at 1 Hz (the vehicle's GCS failsafe counts on it) and report the vehicle's
+        silence after LINK_LOST_S: from the hooks, so that both go on during every blocking wait."""
+        if now - self.last_beat >= GCS_HEARTBEAT_S:
+            self.last_beat = now
+            with contextlib.suppress(OSError):
+                self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                             mavlink.MAV_STATE_ACTIVE)
+        if now - self.last_heartbeat > LINK_LOST_S and not self.link_lost:
+            self.link_lost = True
+            text = f"link lost: no heartbeat from vehicle {self.vehicle.sysid} for {LINK_LOST_S:g} s; waiting"
+            self.log.event("link_lost", "warning", text)
+            self.show(text + "\n")
+
+    def ask_telemetry(self) -> None:
+        """Position and attitude as often as the lidar, so that each report is placed from a pose
+        of (nearly) the same instant, and extrapolated over the rest by speed and turn rate."""
+        for msg_id in (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_ATTITUDE):
+            command(self.conn, self.vehicle, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 100_000)
+
+    def prepare(self) -> None:
+        """Before the first plan: telemetry at the lidar's rate, and the vehicle's own waypoint parameters."""
+        self.ask_telemetry()
+        self.read_vehicle_params()
+
+    def read_vehicle_params(self) -> None:
+        """Plan for the vehicle as it is set up: its WP_RADIUS and WP_PIVOT_ANGLE decide which legs it
+        passes over and which corners it cuts (driven_route.py), whatever the mission file says."""
+        got = read_params(self.conn, self.vehicle, ["WP_RADIUS", "WP_PIVOT_ANGLE"])
+        v = self.mission.vehicle
+        said = {"WP_RADIUS": v.acceptance_radius_m(self.res), "WP_PIVOT_ANGLE": v.pivot_angle_deg}
+        differ = {k: x for k, x in got.items() if abs(x - said[k]) > 1e-4 * max(abs(said[k]), 1.0)}
+        if not differ:
+            return
+        self.mission = replace(self.mission, vehicle=replace(
+            v, wp_radius_m=differ.get("WP_RADIUS", v.wp_radius_m),
+            pivot_angle_deg=differ.get("WP_PIVOT_ANGLE", v.pivot_angle_deg)))
+        text = ", ".join(f"{k} {x:g} (the mission says {said[k]:g})" for k, x in differ.items())
+        self.log.event("vehicle_params", "warning", f"the vehicle's {text}: planning for the vehicle's", **differ)
+
+    def _recover(self, what: str) -> None:
+        """The vehicle is heard again, or has rebooted: from where it is now, check it still holds our
+        mission (re-plan and re-upload if not), arm it if it is not, and resume AUTO. The message rates
+        are asked for again: a vehicle that restarted has forgotten them."""
+        self.ask_telemetry()
+        self._fresh_position()
+        try:
+            self.client.verify(self.items)
+            verdict = "mission verified"
+        except MissionTransferError as e:
+            self.log.event("verify", "warning", f"{what}: {e}")
+            self.plan_and_upload()
+            self.client.set_current(1, or_later=True)
+            verdict = "mission re-uploaded"
+        if not self.armed:
+            arm(self.conn, self.vehicle)
+            self.armed = True
+            verdict += ", armed"
+        set_mode(self.conn, self.vehicle, "AUTO")
+        text = f"{what}: {verdict}, AUTO"
+        self.log.event("link_back" if what == "link back" else "recovered", "info", text)
+        self.show(text + "\n")
+
+    def _fresh_position(self, timeout_s: float = 2.0) -> None:
+        """Wait (briefly) for the vehicle's position and attitude as they are now, to plan from there."""
+        since = time.monotonic()
+        deadline = since + timeout_s
+        while self.pose_seen < since and time.monotonic() < deadline:
+            self.conn.recv_match(blocking=True, timeout=max(deadline - time.monotonic(), 0.0))
+
+    def _position(self, msg: Any) -> None:
+        e, n, _ = geo_to_enu(self.mission.origin, GeoPoint(msg.lat / 1e7, msg.lon / 1e7, self.mission.origin.alt))
+        rebooted = self.started_s is not None and self.boot_offset_s + msg.time_boot_ms / 1000.0 < self.sim_time_s - 1.0
+        if rebooted:  # its clock went back: the vehicle restarted (and lost its mission, maybe its arming)
+            self.boot_offset_s = self.sim_time_s
+            self.log.event("reboot", "warning", f"vehicle {self.vehicle.sysid} rebooted (time_boot_ms went back)")
+        elif self.position is not None:
+            self.summary.distance_m += math.hypot(e - self.position[0], n - self.position[1])
+        self.position = (e, n)
+        self.position_seen = time.monotonic()
+        self.log.position(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0, e, n, self.heading or 0.0)
+        self.velocity = (msg.vy / 100.0, msg.vx / 100.0)
+        self.position_t = msg.time_boot_ms / 1000.0
+        self.sim_time_s = self.boot_offset_s + msg.time_boot_ms / 1000.0
+        self._measure_clock()
+        if self.started_s is None:
+            self.started_s = self.sim_time_s
+        if rebooted:
+            self.recover_why = "vehicle rebooted"
+
+    def _measure_clock(self) -> None:
+        """The vehicle's clock rate against ours, over windows of two wall seconds or more."""
+        now = time.monotonic()
+        if self._clock_mark is None or self.sim_time_s < self._clock_mark[1]:  # first, or a reboot
+            self._clock_mark = (now, self.sim_time_s)
+        elif now - self._clock_mark[0] >= 2.0:
+            self.clock_rate = min(max((self.sim_time_s - self._clock_mark[1]) / (now - self._clock_mark[0]), 0.1),
+                                  1000.0)
+            self._clock_mark = (now, self.sim_time_s)
+
+    def _obstacles(self, msg: Any) -> None:
+        assert self.position is not None
+        t = msg.time_usec / 1e6
+        if abs(t - self.position_t) > STALE_POSE_S or abs(t - self.heading_t) > STALE_POSE_S:
+            return  # no pose of that moment (a vehicle that just rebooted, its clock restarted): not placed
+        x = self.position[0] + self.velocity[0] * (t - self.position_t)
+        y = self.position[1] + self.velocity[1] * (t - self.position_t)
+        heading = (self.heading or 0.0) + self.yaw_rate * (t - self.heading_t)
+        body = msg.frame == mavlink.MAV_FRAME_BODY_FRD
+        increment = msg.increment_f if msg.increment_f > 0 else float(msg.increment)
+        points = obstacle_points(x, y, heading, np.array(msg.distances), increment, msg.angle_offset,
+                                 msg.min_distance, msg.max_distance, body)
+        self.log.obstacles(points)
+        cells = cells_hit(points[off_known(points, self.known, self.res, SENSING_TOLERANCE_M)], self.res,
+                          self.known.shape)
+        if len(cells) == 0:
+            return
+        new = cells[~self.known[cells[:, 1], cells[:, 0]]]
+        here = self._here()
+        new = new[~((new[:, 0] == here[0]) & (new[:, 1] == here[1]))]
+        if len(new) == 0:
+            return
+        self.known[new[:, 1], new[:, 0]] = True
+        self.log.grid(self.known)
+        self._inflate_around(new)
+        if not self.done and self._blocked_ahead_m() < math.inf:
+            self.blocked = True
+
+    def _inflate_around(self, cells: np.ndarray) -> None:
+        """Update the inflated grid only in a window around new obstacle cells: inflation reaches
+        r cells, and a window's inflation never exceeds the whole map's, so OR-ing it is exact."""
+        r = int(np.ceil(self.mission.vehicle.radius_m / self.res)) + 1
+        h, w = self.known.shape
+        x0, y0 = max(int(cells[:, 0].min()) - r, 0), max(int(cells[:, 1].min()) - r, 0)
+        x1, y1 = min(int(cells[:, 0].max()) + r, w - 1), min(int(cells[:, 1].max()) + r, h - 1)
+        box = (slice(y0, y1 + 1), slice(x0, x1 + 1))
+        self.inflated[box] |= inflate(self.known[box], self.mission.vehicle.radius_m / self.res)
+
+    def _blocked_ahead_m(self) -> float:
+        """Distance along the rest of the route (from the start of the leg being driven, whose first cell
+        does not count) to its first cell blocked after inflation; inf if none."""
+        if self.route is None:
+            return math.inf
+        first = self.route.marks[max(self.current - 1, 0)] if self.current >= 1 else 0
+        rest = self.route.cells[first:]
+        hit = np.flatnonzero(self.inflated[rest[1:, 1], rest[1:, 0]])
+        if len(hit) == 0:
+            return math.inf
+        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(rest, axis=0).T))]) * self.res
+        here = int(np.argmin(np.abs(rest - np.array(self._here())).sum(axis=1)))  # the rover's place on it
+        return float(along[hit[0] + 1] - along[here])
+
+    def _stop_horizon_m(self) -> float:
+        """How far the rover goes before a replan takes over: at speed while planning and uploading take as
+        long as the slowest recent ones (in the vehicle's time), then braking, plus its radius."""
+        v = self.mission.vehicle
+        speed = max(math.hypot(*self.velocity), v.speed_m_s)
+        replan_s = max(self.replan_s, default=0.0)
+        lost, got = getattr(self.conn, "mav_loss", 0), getattr(self.conn, "mav_count", 0)
+        if lost > LOSSY * max(lost + got, 1):
+            replan_s = max(replan_s, TIMEOUT_S)
+        return speed * replan_s * self.clock_rate + speed ** 2 / (2 * v.accel_m_s2) + v.radius_m
+
+    def _replan(self, resume: bool) -> None:
+        """Replan and upload; AUTO again after a collision (the vehicle holds), or if the old route ran out
+        while the new one was on its way (the vehicle ended its mission in HOLD)."""
+        self.summary.replans += 1
+        self.plan_and_upload()
+        self.client.set_current(1, or_later=True)
+        if self.done:
+            return  # the new route was driven to its goal meanwhile: AUTO again would start it over
+        if resume or self.mode != ROVER_MODES["AUTO"]:
+            set_mode(self.conn, self.vehicle, "AUTO")
+            self.mode = ROVER_MODES["AUTO"]
+
+    def _passed(self, msg: Any) -> None:
+        """A lost MISSION_ITEM_REACHED must not lose a goal: the vehicle's MISSION_CURRENT past a goal's
+        item (or its mission complete), with the rover within WP_RADIUS of it, counts as reaching it."""
+        if self.route is None or not self.goals or getattr(msg, "total", 0) != len(self.route.marks) - 1:
+            return  # another mission's progress (or a vehicle that does not say)
+        complete = getattr(msg, "mission_state", 0) == mavlink.MISSION_STATE_COMPLETE
+        last = len(self.route.marks) - 1 if complete else msg.seq - 1
+        radius = self.mission.vehicle.acceptance_radius_m(self.res)
+        for seq in range(1, last + 1):
+            cell = self.route.cells[self.route.marks[seq]]
+            if self.goals and tuple(int(v) for v in cell) == self.goals[0] and self.position is not None and \
+                    math.dist(((cell + 0.5) * self.res).tolist(), self.position) <= radius + self.res:
+                self._reached(seq)
+
+    def _reached(self, seq: int) -> None:
+        if self.route is None or not 1 <= seq < len(self.route.marks):
+            return
+        cell = tuple(int(v) for v in self.route.cells[self.route.marks[seq]])
+        if not self.summary.waypoints_reached or self.summary.waypoints_reached[-1] != cell:
+            self.summary.waypoints_reached.append(cell)
+        if self.goals and cell == self.goals[0]:
+            self.goals.pop(0)
+            self.log.event("goal", "info", f"goal {cell} reached", goal=list(cell))
+
+    def _status(self) -> str:
+        n = len(self.route.marks) - 1 if self.route is not None else 0
+        to_goal = "-"
+        if self.position is not None and self.goals:
+            gx, gy = ((c + 0.5) * self.res for c in self.goals[-1])
+            to_goal = f"{math.hypot(gx - self.position[0], gy - self.position[1]):.1f} m"
+        return (f"waypoint {min(self.current, n)}/{n}  to goal {to_goal}  replans {self.summary.replans}  "
+                f"collisions {self.summary.collisions}  sim {self.sim_time_s - (self.started_s or 0.0):.1f} s")
+
+    def hold(self) -> None:
+        """Best effort: switch the vehicle to HOLD (on Ctrl-C or an error)."""
+        with contextlib.suppress(OSError):
+            self.conn.mav.command_long_send(self.vehicle.sysid, self.vehicle.compid, mavlink.MAV_CMD_DO_SET_MODE, 0,
+                                            mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, ROVER_MODES["HOLD"],
+                                            0, 0, 0, 0, 0)
+
+
+def _progress_line(text: str) -> None:
+    end = "" if text.endswith("\n") else ("\r" if sys.stdout.isatty() else "\n")
+    sys.stdout.write(text.rstrip("\n") + (" " * 4 if end == "\r" else "") + (end or "\n"))
+    sys.stdout.flush()
+
+
+def known_grid(mission: Mission, known: str) -> np.ndarray:
+    """What the planner starts from: the mission's map, nothing (the paper's unknown environment), or the world."""
+    if known == "none":
+        return np.zeros_like(mission.grid.blocked)
+    if known == "world":
+        return mission.world.blocked.copy()
+    return mission.grid.blocked.copy()
+

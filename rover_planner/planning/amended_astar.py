@@ -1,0 +1,232 @@
+"""Amended A*: f = g + h + p, searched exactly over (cell, heading).
+
+The paper adds p(n), the number of turns taken to reach n, to A*'s f = g + h so
+that routes with fewer turns win. Done naively over cells alone the turn count
+depends on how a cell was entered, and the search loses optimality. Here each
+state is a (cell, heading) pair, so p is exact:
+
+- g(n): route length to n, in cells;
+- p(n): ``turn_cost * heading change so far / 90``, a 90-degree turn costing one
+  `turn_cost`, a U-turn two, a 45-degree change half; with a given start heading
+  the first rotation counts;
+- h(n): a consistent lower bound on the rest: distance to the goal plus
+  ``turn_cost * T / 90``, where T is the least heading change any route from n's
+  heading must still make. T comes from a table over the goal's *quadrant*
+  (sign of dx, dy and, 8-connected, which of |dx|, |dy| is larger): the moves a
+  route uses must positively span the goal offset, and T is the cheapest sweep
+  of headings from the current one that visits such a set. This is the paper's
+  quadrant idea used only as a bound, so it cannot lose optimality or completeness.
+
+Two exact reductions keep the 4x (or 8x) state space affordable: a state is pruned
+when the rover can already stand in the same cell facing another way for less than
+that g minus the turn on the spot between the two (it is dominated), and ties on f
+go to the deepest state (the search core's radix heap pops equal keys last-in
+first-out). Tours over several goals are solved exactly by dynamic programming over
+the arrival heading at each goal (`plan_tour`).
+
+Example:
+    >>> import numpy as np
+    >>> free = np.zeros((4, 4), dtype=bool)
+    >>> r = amended_astar(free, (0, 0), (3, 3), turn_cost=5.0)
+    >>> r.cost   # 6 cells and one 90-degree turn
+    11.0
+"""
+
+from __future__ import annotations
+
+import time
+from functools import lru_cache
+from itertools import combinations
+
+import numpy as np
+
+from rover_planner.planning.astar import heuristic_kind
+from rover_planner.planning.moves import Neighbourhood, angle_between, neighbourhood
+from rover_planner.planning.search_core import N_CLASSES, SearchLimits, SearchResult, SearchWorkspace, offset_class
+
+
+def _sweep_deg(heading: float, targets: list[float]) -> float:
+    """Least total rotation that starts at `heading` and faces every target heading once."""
+    cw = [(t - heading) % 360.0 for t in targets]
+    ccw = [(heading - t) % 360.0 for t in targets]
+    best = np.inf
+    # The headings faced form an arc: a degrees clockwise and b counter-clockwise of the start.
+    for a in [0.0, *cw]:
+        for b in [0.0, *ccw]:
+            if all(c <= a or w <= b for c, w in zip(cw, ccw, strict=True)):
+                best = min(best, 2 * a + b, a + 2 * b)
+    return float(best)
+
+
+def _in_cone(v: tuple[int, int], gens: list[tuple[int, int]]) -> bool:
+    """Whether v is a non-negative combination of `gens` (two suffice in the plane)."""
+    if v == (0, 0):
+        return True
+    for sx, sy in gens:
+        if sx * v[1] - sy * v[0] == 0 and sx * v[0] + sy * v[1] > 0:
+            return True
+    for (ax, ay), (bx, by) in combinations(gens, 2):
+        c = ax * by - ay * bx
+        if c != 0 and (v[0] * by - v[1] * bx) / c >= 0 and (ax * v[1] - ay * v[0]) / c >= 0:
+            return True
+    return False
+
+
+def _representative(cls: int) -> tuple[int, int] | None:
+    """An offset (dx, dy) of class `cls`, or None if no offset has that class."""
+    sx, sy, sc = cls // 9 - 1, (cls // 3) % 3 - 1, cls % 3 - 1
+    v = (sx * (2 if sc > 0 else 1), sy * (2 if sc < 0 else 1))
+    return v if offset_class(*v) == cls else None
+
+
+@lru_cache(maxsize=2)
+def turn_lower_bound_deg(connectivity: int) -> np.ndarray:
+    """Table T[k, class]: least heading change (degrees) still needed from heading k."""
+    moves = neighbourhood(connectivity)
+    vecs = list(zip(moves.dx.tolist(), moves.dy.tolist(), strict=True))
+    table = np.zeros((connectivity, N_CLASSES))
+    # By Caratheodory's theorem a spanning set of at most two moves exists, and adding
+    # moves never shortens a sweep, so sets of size <= 2 give the exact minimum.
+    subsets = [list(c) for r in (0, 1, 2) for c in combinations(range(connectivity), r)]
+    for cls in range(N_CLASSES):
+        v = _representative(cls)
+        if v is None:
+            continue
+        spanning = [s for s in subsets if _in_cone(v, [vecs[i] for i in s])]
+        for k in range(connectivity):
+            table[k, cls] = min(_sweep_deg(moves.compass[k], [moves.compass[i] for i in s]) for s in spanning)
+    table.setflags(write=False)
+    return table
+
+
+def start_costs(moves: Neighbourhood, turn_cost: float, start_heading: float | None) -> np.ndarray:
+    """p already paid to face each heading at the start: free without a start heading."""
+    if start_heading is None:
+        return np.zeros(moves.connectivity)
+    return turn_cost * angle_between(start_heading, moves.compass) / 90.0
+
+
+class AmendedAStar:
+    """Amended A* bound to one map, reusing its buffers across queries.
+
+    With `replanning=True` it keeps Adaptive A*'s learned heuristic towards the last
+    goal, so that after `block()` adds obstacles (as the rover discovers them) a plan
+    from the rover's current cell and heading expands only what the change affects.
+
+    Example:
+        >>> import numpy as np
+        >>> planner = AmendedAStar(np.zeros((6, 6), dtype=bool), turn_cost=3.0, replanning=True)
+        >>> planner.plan((0, 0), (0, 5)).cells[:, 1].tolist()
+        [0, 1, 2, 3, 4, 5]
+        >>> planner.block(np.array([[0, 3]]))          # an obstacle appears ahead
+        >>> again = planner.plan((0, 1), (0, 5), start_heading=0.0)
+        >>> [0, 3] in again.cells.tolist(), again.cost   # round it: 6 cells and three 90-degree turns
+        (False, 15.0)
+    """
+
+    def __init__(
+        self,
+        blocked: np.ndarray,
+        connectivity: int = 4,
+        turn_cost: float = 1.0,
+        heuristic: str = "auto",
+        replanning: bool = False,
+    ) -> None:
+        if turn_cost < 0:
+            raise ValueError(f"turn_cost must be >= 0, not {turn_cost}")
+        self.moves = neighbourhood(connectivity)
+        self.turn_cost = turn_cost
+        self.h_kind = heuristic_kind(heuristic, connectivity)
+        self.h_turn = turn_lower_bound_deg(connectivity)
+        self.workspace = SearchWorkspace(blocked, self.moves, n_headings=connectivity, learn=replanning)
+
+    def block(self, cells: np.ndarray) -> None:
+        """Mark (N, 2) cells (x, y) as obstacles for the following plans."""
+        self.workspace.block(cells)
+
+    def plan(
+        self,
+        start: tuple[int, int],
+        goal: tuple[int, int],
+        start_heading: float | None = None,
+        limits: SearchLimits = SearchLimits(),
+    ) -> SearchResult | None:
+        """Route minimising length + turn_cost * heading change / 90 (cells); None if unreachable.
+
+        `start_heading` is a compass bearing in degrees (0 = north, 90 = east).
+        """
+        return self.workspace.run(
+            start, goal, turn_cost=self.turn_cost, start_g=start_costs(self.moves, self.turn_cost, start_heading),
+            h_kind=self.h_kind, h_turn=self.h_turn, limits=limits,
+        )
+
+
+    def plan_tour(
+        self,
+        start: tuple[int, int],
+        goals: list[tuple[int, int]],
+        start_heading: float | None = None,
+        limits: SearchLimits = SearchLimits(),
+    ) -> tuple[SearchResult | None, int]:
+        """The cheapest route visiting `goals` in order, exactly, and the index of the first
+        unreachable goal (len(goals) when all are reached).
+
+        Legs are coupled only by the heading the rover arrives in, so each leg except the
+        last reports its best arrival per heading (turning on the spot bounds how many are
+        worth it), and the next leg starts from all of them: dynamic programming over legs.
+        """
+        t0 = time.perf_counter()
+        start_g = start_costs(self.moves, self.turn_cost, start_heading)
+        turn = self.turn_cost * self.moves.turn_deg / 90.0
+        headings = np.arange(self.moves.connectivity)
+        legs: list[tuple[SearchResult, np.ndarray]] = []  # each leg, and which arrival realises each heading
+        here, expanded = start, 0
+        for i, goal in enumerate(goals):
+            if goal == here:  # a repeated goal: nothing to drive
+                continue
+            last = all(g == goal for g in goals[i:])
+            leg = self.workspace.run(
+                here, goal, turn_cost=self.turn_cost, start_g=start_g, h_kind=self.h_kind, h_turn=self.h_turn,
+                limits=limits, collect_arrivals=None if last else float(turn.max()),
+            )
+            if leg is None:
+                return None, i
+            expanded += leg.expanded
+            arrived = np.full(self.moves.connectivity, np.inf)
+            for k, route in leg.arrivals.items():
+                arrived[k] = route.cost
+            # Facing k at the goal costs the best arrival plus turning on the spot from it.
+            total = arrived[:, None] + turn
+            via = np.argmin(total, axis=0)
+            start_g = total[via, headings]
+            legs.append((leg, via))
+            here = goal
+        if not legs:
+            return SearchResult(np.array([start], dtype=np.int64), 0.0, 0, time.perf_counter() - t0), len(goals)
+        # Walk back from the last leg: each leg began in the heading the previous one realised.
+        final = legs[-1][0]
+        pieces = [final.cells]
+        heading = final.start_heading
+        for leg, via in reversed(legs[:-1]):
+            route = leg.arrivals[int(via[heading])]
+            pieces.append(route.cells[:-1])
+            heading = route.start_heading
+        cells = np.concatenate(pieces[::-1])
+        return SearchResult(cells, final.cost, expanded, time.perf_counter() - t0, heading), len(goals)
+
+
+def amended_astar(
+    blocked: np.ndarray,
+    start: tuple[int, int],
+    goal: tuple[int, int],
+    connectivity: int = 4,
+    turn_cost: float = 1.0,
+    start_heading: float | None = None,
+    heuristic: str = "auto",
+    limits: SearchLimits = SearchLimits(),
+) -> SearchResult | None:
+    """Route minimising length + turn_cost * heading change / 90 (cells); None if unreachable.
+
+    `start_heading` is a compass bearing in degrees (0 = north, 90 = east).
+    """
+    return AmendedAStar(blocked, connectivity, turn_cost, heuristic).plan(start, goal, start_heading, limits)

@@ -1,0 +1,277 @@
+"""From a mission to a route: inflate the map, search each leg, keep the turning points.
+
+This is the pure core the CLI and (later) the mission service call: numpy arrays
+in, a Plan out, no I/O.
+
+Example:
+    >>> from rover_planner.mission.schema import parse_mission
+    >>> m = parse_mission("origin: {lat: 52, lon: 4}\\nmap: {size: [5, 5], resolution: 1}\\n"
+    ...                   "start: [0, 0]\\ngoal: [4, 4]\\nplanner: {turn_cost_m: 3}", "m.yaml")
+    >>> plan = plan_mission(m)
+    >>> plan.metrics.turns, plan.metrics.length_m, len(plan.waypoints)
+    (1, 8.0, 3)
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from rover_planner.common.errors import MissionError, NoRouteError, PlanningLimitError
+from rover_planner.mission.geo import GeoPoint, cells_to_geo
+from rover_planner.mission.schema import Mission, PlannerSettings, VehicleSettings
+from rover_planner.planning.amended_astar import AmendedAStar
+from rover_planner.planning.astar import AStar
+from rover_planner.planning.driven_route import DrivableMarks, DriveModel, drivable_marks
+from rover_planner.planning.grid import GridMap, inflate
+from rover_planner.planning.paper_astar import paper_astar
+from rover_planner.planning.route import RouteMetrics, move_bearings, route_metrics, turning_point_indices
+from rover_planner.planning.search_core import SearchLimits, free_region_size
+from rover_planner.planning.turn_cost import auto_turn_cost_m
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """A turning point of the route: its cell and where that cell's centre is on Earth."""
+
+    x: int
+    y: int
+    lat: float
+    lon: float
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A planned route over all goals, its measures, and the waypoints to upload."""
+
+    algorithm: str
+    connectivity: int
+    turn_cost_m: float
+    cells: np.ndarray
+    metrics: RouteMetrics
+    waypoints: list[Waypoint]
+    expanded: int
+    plan_ms: float
+    drive: DrivableMarks  # how the waypoints were chosen for the vehicle, and what faults are left
+
+
+@dataclass(frozen=True)
+class RoutePlan:
+    """Cells visiting every goal in order, their metrics, the expansions, the turn cost used, and the
+    waypoints among the cells as the vehicle drives them (`drive`: marks, re-choices, faults left)."""
+
+    cells: np.ndarray
+    metrics: RouteMetrics
+    expanded: int
+    turn_cost_m: float
+    drive: DrivableMarks
+
+    @property
+    def marks(self) -> np.ndarray:
+        """Indices of the waypoints among the cells; the first is where the rover starts."""
+        return self.drive.marks
+
+
+REROUTES = 3  # searches again with an undrivable stretch closed, at most
+
+
+def warm_up() -> None:
+    """Load every compiled kernel the planners use (compiling once if needed) with tiny searches,
+    so that what is timed afterwards is planning alone."""
+    free = np.zeros((3, 3), dtype=bool)
+    for connectivity in (4, 8):
+        AStar(free, connectivity).plan((0, 0), (2, 2))
+        AmendedAStar(free, connectivity, 1.0).plan_tour((0, 0), [(2, 2), (0, 2)])
+        AmendedAStar(free, connectivity, 1.0, replanning=True).plan((0, 0), (2, 2))
+    free_region_size(free, (0, 0), False)
+    # The waypoint mending's kernels too (a jog shorter than WP_RADIUS, a cut corner): compiled at the
+    # first replan that needs them, they would cost seconds while the rover drives on.
+    jog = np.array([[0, 0], [1, 0], [1, 1], [2, 1], [2, 2]])
+    drivable_marks(jog, np.arange(5), np.array([4]), free, 1.0, DriveModel(0.1, 1.2, 30.0, 1.0))
+
+
+def resolve_turn_cost_m(settings: PlannerSettings, vehicle: VehicleSettings) -> float:
+    """The mission's `planner.turn_cost_m`, or the vehicle's pivot cost when it is `auto`."""
+    if settings.turn_cost_m is not None:
+        return settings.turn_cost_m
+    return auto_turn_cost_m(vehicle.speed_m_s, vehicle.accel_m_s2, vehicle.pivot_rate_deg_s, vehicle.pivot_delay_s)
+
+
+def planning_grid(grid: GridMap, radius_m: float) -> np.ndarray:
+    """The map inflated by the rover radius: cells where the rover's centre may be."""
+    return inflate(grid.blocked, radius_m / grid.resolution)
+
+
+def _open_way_out(blocked: np.ndarray, grid: GridMap, start: tuple[int, int], radius_m: float) -> None:
+    """A rover already inside the clearance zone (drifted there, or an obstacle appeared beside
+    it) may drive out: free cells within one clearance of it are opened, obstacles stay shut.
+    Its own cell is open even if marked an obstacle: its centre is there (after a collision,
+    a lidar mark on the obstacle's edge can fall on it)."""
+    x, y = start
+    if not blocked[y, x]:
+        return
+    r = int(np.ceil(radius_m / grid.resolution)) + 1
+    y0, x0 = max(0, y - r), max(0, x - r)
+    window = blocked[y0 : y + r + 1, x0 : x + r + 1]
+    window &= grid.blocked[y0 : y + r + 1, x0 : x + r + 1]
+    blocked[y, x] = False
+
+
+def _place(cell: tuple[int, int]) -> str:
+    return f"({cell[0]},{cell[1]})"
+
+
+def _unreachable_reason(blocked: np.ndarray, start: tuple[int, int], goal: tuple[int, int], diagonal: bool) -> str:
+    at_goal = free_region_size(blocked, goal, diagonal)
+    at_start = free_region_size(blocked, start, diagonal)
+    if at_goal <= at_start:
+        return f"goal {_place(goal)} is enclosed: its free region of {at_goal} cells does not reach {_place(start)}"
+    return f"{_place(start)} is enclosed: its free region of {at_start} cells does not reach goal {_place(goal)}"
+
+
+def _legs(start: tuple[int, int], goals: list[tuple[int, int]]) -> list[tuple[tuple[int, int], tuple[int, int]]]:
+    return list(zip([start, *goals[:-1]], goals, strict=True))
+
+
+def plan_route(
+    grid: GridMap,
+    start: tuple[int, int],
+    goals: list[tuple[int, int]],
+    start_heading: float | None,
+    settings: PlannerSettings,
+    vehicle: VehicleSettings,
+    start_m: tuple[float, float] | None = None,
+) -> RoutePlan:
+    """Plan a route from `start` over `goals`; its waypoints are the turning points and goals, mended
+    where the vehicle, following them, would cut a corner or skip a short leg into an obstacle
+    (driven_route.py). `start_m` is where in its cell the rover stands (default: the centre).
+
+    `amended` optimises the whole tour at once (the heading at each goal couples the legs);
+    `astar` legs are independent; `paper` carries the heading from leg to leg, as a robot
+    running it goal after goal would.
+    """
+    turn_cost_m = resolve_turn_cost_m(settings, vehicle)
+    turn_cells = turn_cost_m / grid.resolution
+    blocked = planning_grid(grid, vehicle.radius_m)
+    _open_way_out(blocked, grid, start, vehicle.radius_m)
+    for goal in goals:
+        if blocked[goal[1], goal[0]]:
+            raise NoRouteError(f"goal {_place(goal)} is within the rover's clearance of an obstacle (vehicle.radius_m)")
+    limits = SearchLimits(settings.max_planning_time_s, settings.max_expansions)
+    model = DriveModel.of(vehicle, grid.resolution)
+    route, expanded = _search(blocked, grid, start, goals, start_heading, settings, turn_cells, limits)
+    drive = _drivable(route, goals, grid, model, start_m)
+    # A leg no choice of the route's waypoints drives clear (a one-cell jog beside a pillar, too short
+    # to be driven, too tight to be cut): search again with that stretch of route closed, and keep
+    # the new route if the vehicle drives it with fewer faults.
+    for _ in range(REROUTES):
+        if not drive.faults:
+            break
+        closed = blocked.copy()
+        keep = {start, *goals}
+        for a, b in drive.faulty:
+            for x, y in route[a + 1 : b + 1].tolist():
+                if (x, y) not in keep:
+                    closed[y, x] = True
+        try:
+            other, more = _search(closed, grid, start, goals, start_heading, settings, turn_cells, limits)
+        except NoRouteError:
+            break
+        expanded += more
+        other_drive = _drivable(other, goals, grid, model, start_m)
+        if (other_drive.faults, other_drive.intrusion_m) >= (drive.faults, drive.intrusion_m):
+            break
+        route, drive, blocked = other, other_drive, closed
+    return RoutePlan(route, route_metrics(route, grid.resolution, turn_cost_m, start_heading), expanded,
+                     turn_cost_m, drive)
+
+
+def _search(
+    blocked: np.ndarray,
+    grid: GridMap,
+    start: tuple[int, int],
+    goals: list[tuple[int, int]],
+    start_heading: float | None,
+    settings: PlannerSettings,
+    turn_cells: float,
+    limits: SearchLimits,
+) -> tuple[np.ndarray, int]:
+    """The route's cells over `blocked` by the mission's algorithm, and the expansions it took."""
+    diagonal = settings.connectivity == 8
+    try:
+        if settings.algorithm == "amended":
+            planner = AmendedAStar(blocked, settings.connectivity, turn_cells, settings.heuristic)
+            tour, reached = planner.plan_tour(start, goals, start_heading, limits)
+            if tour is None:
+                here, goal = _legs(start, goals)[reached]
+                raise NoRouteError(_unreachable_reason(blocked, here, goal, diagonal))
+            return tour.cells, tour.expanded
+        pieces = [np.array([start], dtype=np.int64)]
+        heading, expanded = start_heading, 0
+        astar = AStar(blocked, settings.connectivity, settings.heuristic) if settings.algorithm == "astar" else None
+        for here, goal in _legs(start, goals):
+            if astar is not None:
+                leg = astar.plan(here, goal, limits)
+            else:
+                leg = paper_astar(blocked, here, goal, settings.connectivity, turn_cells, heading, limits)
+            if leg is None:
+                raise NoRouteError(_unreachable_reason(blocked, here, goal, diagonal))
+            expanded += leg.expanded
+            pieces.append(leg.cells[1:])
+            if len(leg.cells) > 1:
+                heading = float(move_bearings(leg.cells[-2:])[0])
+        return np.concatenate(pieces), expanded
+    except MemoryError:
+        raise PlanningLimitError(
+            f"not enough memory to search a {grid.width}x{grid.height} map "
+            f"({'with headings, ' if settings.algorithm == 'amended' else ''}{settings.connectivity}-connected)"
+        ) from None
+
+
+def _drivable(route: np.ndarray, goals: list[tuple[int, int]], grid: GridMap, model: DriveModel,
+              start_m: tuple[float, float] | None) -> DrivableMarks:
+    """The waypoints of `route` the vehicle drives clear; goals are waypoints even when the route runs
+    straight through them."""
+    goal_at, i = [], 0
+    for n, cell in enumerate(map(tuple, route.tolist())):
+        while i < len(goals) and cell == goals[i]:
+            goal_at.append(n)
+            i += 1
+    return drivable_marks(route, np.union1d(turning_point_indices(route), goal_at), np.array(goal_at),
+                          grid.blocked, grid.resolution, model, start_m)
+
+
+def plan_mission(
+    mission: Mission,
+    algorithm: str | None = None,
+    connectivity: int | None = None,
+    turn_cost_m: float | str | None = None,
+) -> Plan:
+    """Plan `mission`, optionally overriding its algorithm, connectivity and turn cost
+    (metres, or "auto" for the vehicle's pivot cost; None keeps the mission's)."""
+    t0 = time.perf_counter()
+    turn = mission.planner.turn_cost_m if turn_cost_m is None else None if turn_cost_m == "auto" else turn_cost_m
+    settings = replace(
+        mission.planner,
+        algorithm=algorithm or mission.planner.algorithm,
+        connectivity=connectivity or mission.planner.connectivity,
+        turn_cost_m=turn,
+    )
+    if settings.heuristic == "manhattan" and settings.connectivity == 8:
+        raise MissionError(mission.source, "planner.heuristic", "'manhattan'",
+                           "over-estimates on 8-connected grids; use octile or auto")
+    route = plan_route(mission.grid, mission.start, mission.goals, mission.start_heading, settings, mission.vehicle)
+    cells, metrics = route.cells, route.metrics
+    points = cells[route.marks]
+    geo = cells_to_geo(mission.origin, points, mission.grid.resolution)
+    waypoints = [Waypoint(int(x), int(y), p.lat, p.lon) for (x, y), p in zip(points.tolist(), geo, strict=True)]
+    return Plan(settings.algorithm, settings.connectivity, route.turn_cost_m, cells, metrics, waypoints, route.expanded,
+                (time.perf_counter() - t0) * 1000.0, route.drive)
+
+
+def home_point(mission: Mission) -> GeoPoint:
+    """ArduPilot's home (mission item 0): the start cell's centre at the origin's altitude."""
+    p = cells_to_geo(mission.origin, np.array([mission.start]), mission.grid.resolution)[0]
+    return GeoPoint(p.lat, p.lon, mission.origin.alt)

@@ -1,0 +1,468 @@
+"""A recorded log turned into metrics: what the rover drove, what the planner did, how the link held up.
+
+One linear pass over the MCAP file (`log_reader`); only the messages the metrics need
+are decoded from JSON, everything else is counted by channel. Times are the vehicle's
+(`time_boot_ms`, simulated time for the SITL stub) except `wall_s`, the span of the log.
+
+- moving / pivoting / stopped: per GLOBAL_POSITION_INT interval, ground speed >= 0.1 m/s
+  is moving; slower with |yaw rate| >= 3 deg/s (ATTITUDE) is pivoting; else stopped.
+- turns: spells of |yaw rate| >= 10 deg/s whose net heading change is at least 20 deg.
+- uploads: MISSION_COUNT sent to the vehicle up to its MISSION_ACK; "resent" counts the
+  repeated MISSION_COUNTs plus every MISSION_ITEM_INT sent more than once (the planner's own
+  "retries" counts its timeouts); one without an ACK is "unanswered".
+- clearance: from the rover's centre to the nearest blocked cell of the last `/map`
+  grid (the planner's knowledge at the end, discovered obstacles included).
+- link quality: MAVLink sequence gaps per link, sysid and compid of what was received.
+
+Example:
+    >>> import numpy as np
+    >>> blocked = np.zeros((5, 5), bool); blocked[2, 4] = True
+    >>> float(min_clearance(blocked, 1.0, np.array([[0.5, 2.5], [2.5, 2.5]])))
+    1.5
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import math
+from collections import Counter, defaultdict
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rover_planner.mission.geo import GeoPoint, geo_to_enu_arrays
+from rover_planner.telemetry.log_reader import LogReader, from_vehicle, is_raw, to_vehicle
+
+MOVING_M_S = 0.1
+PIVOT_DEG_S = 3.0
+TURN_DEG_S = 10.0
+TURN_MIN_DEG = 20.0
+MAX_GAP_S = 5.0  # longer silences (a lost link) are not counted as moving, pivoting or stopped
+
+
+@dataclass
+class Upload:
+    """One mission upload as seen on the link."""
+
+    items: int
+    seconds: float  # from the first MISSION_COUNT to the vehicle's MISSION_ACK (or the last item sent)
+    resent: int  # messages sent again: MISSION_COUNTs and MISSION_ITEM_INTs beyond the first of each
+    accepted: bool
+    answered: bool = True  # False: no MISSION_ACK before the log ended or the next upload began
+
+
+@dataclass
+class LinkQuality:
+    link: str
+    sysid: int
+    compid: int
+    received: int  # distinct frames
+    lost: int
+    duplicates: int = 0
+
+    @property
+    def loss(self) -> float:
+        return self.lost / (self.received + self.lost) if self.received + self.lost else 0.0
+
+
+@dataclass
+class Track:
+    """The driven trajectory: vehicle time, metres east/north of the map origin, ground speed, heading."""
+
+    t: np.ndarray
+    east: np.ndarray
+    north: np.ndarray
+    speed: np.ndarray
+    heading: np.ndarray
+
+
+@dataclass
+class LogAnalysis:
+    """The metrics of one log, and the series `replay --png` draws."""
+
+    path: str
+    complete: bool
+    problem: str
+    mission: str
+    wall_s: float = 0.0
+    sim_s: float = 0.0
+    distance_m: float = 0.0
+    moving_s: float = 0.0
+    pivoting_s: float = 0.0
+    stopped_s: float = 0.0
+    turns: int = 0
+    waypoints_reached: int = 0
+    uploads: list[Upload] = field(default_factory=list)
+    plans: int = 0
+    replans: int = 0
+    planning_ms: list[float] = field(default_factory=list)
+    obstacle_reports: int = 0
+    min_clearance_m: float | None = None
+    collisions: int = 0
+    links: list[LinkQuality] = field(default_factory=list)
+    messages: dict[str, Counter] = field(default_factory=dict)  # type -> {"from vehicle": n, "to vehicle": n, ...}
+    track: Track | None = None
+    routes: list[np.ndarray] = field(default_factory=list)  # each plan's path, metres east/north
+    obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    collision_points: list[tuple[float, float]] = field(default_factory=list)
+    grid: tuple[np.ndarray, float] | None = None  # the last /map: blocked[y, x], resolution
+
+
+def min_clearance(blocked: np.ndarray, resolution: float, points: np.ndarray) -> float | None:
+    """The least distance (m) from any of `points` (east, north) to a blocked cell's square; None if none is."""
+    if not blocked.any() or len(points) == 0:
+        return None
+    h, w = blocked.shape
+    cells = np.floor(points / resolution).astype(np.int64)
+    best = math.inf
+    # Points share the search of their cell: a window that holds the obstacle nearest the cell's
+    # centre, widened by one cell, holds the obstacle nearest any point in the cell.
+    for (cx, cy), group in _groups(cells, points):
+        k = 2
+        centre = np.array([[(cx + 0.5) * resolution, (cy + 0.5) * resolution]])
+        while (d := _nearest_in_window(blocked, resolution, centre, cx, cy, k)) is None and k <= max(h, w):
+            k *= 2
+        if d is None:
+            continue
+        k = max(k, int(d / resolution) + 3)
+        d = _nearest_in_window(blocked, resolution, group, cx, cy, k)
+        if d is not None:
+            best = min(best, d)
+    return best if math.isfinite(best) else None
+
+
+def _groups(cells: np.ndarray, points: np.ndarray) -> list[tuple[tuple[int, int], np.ndarray]]:
+    keys, inverse = np.unique(cells, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    order = np.argsort(inverse, kind="stable")
+    bounds = np.searchsorted(inverse[order], np.arange(len(keys) + 1))
+    return [((int(keys[i, 0]), int(keys[i, 1])), points[order[bounds[i]:bounds[i + 1]]]) for i in range(len(keys))]
+
+
+def _nearest_in_window(blocked: np.ndarray, res: float, points: np.ndarray, cx: int, cy: int, k: int) -> float | None:
+    """The least distance from `points` to a blocked cell within k cells of (cx, cy); None if there is none."""
+    h, w = blocked.shape
+    y0, y1, x0, x1 = max(cy - k, 0), min(cy + k + 1, h), max(cx - k, 0), min(cx + k + 1, w)
+    if y0 >= y1 or x0 >= x1:
+        return None
+    ys, xs = np.nonzero(blocked[y0:y1, x0:x1])
+    if len(ys) == 0:
+        return None
+    xs, ys = (xs + x0)[None, :], (ys + y0)[None, :]
+    e, n = points[:, :1], points[:, 1:2]
+    dx = np.maximum(np.maximum(xs * res - e, e - (xs + 1) * res), 0.0)
+    dy = np.maximum(np.maximum(ys * res - n, n - (ys + 1) * res), 0.0)
+    return float(np.sqrt(dx * dx + dy * dy).min())
+
+
+# The message types decoded (everything else is only counted), by direction.
+_FROM_VEHICLE = {"GLOBAL_POSITION_INT", "ATTITUDE", "MISSION_ITEM_REACHED", "STATUSTEXT", "MISSION_ACK"}
+_TO_VEHICLE = {"MISSION_COUNT", "MISSION_ITEM_INT"}
+_TOPICS = {"/planner/events", "/route", "/obstacles", "/map"}
+
+
+class _Pass:
+    """The state of the one pass over the log."""
+
+    def __init__(self) -> None:
+        self.positions: list[tuple[int, int, int, int, int]] = []  # time_boot_ms, lat, lon, vx, vy
+        self.attitude: list[tuple[int, float, float]] = []  # time_boot_ms, yaw, yawspeed
+        self.reached: list[int] = []
+        self.collision_times: list[int] = []
+        self.events: list[dict[str, Any]] = []
+        self.routes: list[np.ndarray] = []
+        self.obstacles: list[np.ndarray] = []
+        self.last_map: bytes | None = None
+        self.uploads: list[Upload] = []
+        self.upload: dict[str, Any] | None = None
+        self.seq: dict[tuple[str, int, int], _Sequence] = {}
+        self.counts: Counter = Counter()
+        self.t0: int | None = None
+        self.t1 = 0
+        self.vehicle_sysid: int | None = None
+
+    def message(self, kind: str, direction: str, data: dict[str, Any], log_time: int, sysid: int = 0) -> None:
+        if direction == "from":
+            if kind in ("GLOBAL_POSITION_INT", "ATTITUDE"):
+                if self.vehicle_sysid is None:
+                    self.vehicle_sysid = sysid  # one track: the first vehicle heard, if a log holds several
+                elif sysid != self.vehicle_sysid:
+                    return
+            if kind == "GLOBAL_POSITION_INT":
+                self.positions.append((data["time_boot_ms"], data["lat"], data["lon"], data["vx"], data["vy"]))
+            elif kind == "ATTITUDE":
+                self.attitude.append((data["time_boot_ms"], data["yaw"] or 0.0, data["yawspeed"] or 0.0))
+            elif kind == "MISSION_ITEM_REACHED":
+                if not self.reached or self.reached[-1] != data["seq"]:
+                    self.reached.append(data["seq"])
+            elif kind == "STATUSTEXT":
+                if data["text"].startswith("collision at"):
+                    self.collision_times.append(self.positions[-1][0] if self.positions else 0)
+            elif kind == "MISSION_ACK" and data.get("mission_type", 0) == 0 and self.upload is not None:
+                self.end_upload(log_time, data["type"] == 0, answered=True)
+        elif kind == "MISSION_COUNT" and data.get("mission_type", 0) == 0:
+            u = self.upload
+            if u is not None and u["count"] == data["count"] and not u["items"]:
+                u["resent"] += 1
+            else:
+                if u is not None:
+                    self.end_upload(u["last"], False, answered=False)
+                self.upload = {"t0": log_time, "last": log_time, "count": data["count"], "resent": 0,
+                               "items": Counter()}
+        elif kind == "MISSION_ITEM_INT" and data.get("mission_type", 0) == 0 and self.upload is not None:
+            self.upload["items"][data["seq"]] += 1
+            self.upload["last"] = log_time
+
+    def end_upload(self, log_time: int, accepted: bool, answered: bool) -> None:
+        u = self.upload
+        assert u is not None
+        self.uploads.append(Upload(u["count"], (log_time - u["t0"]) / 1e9,
+                                   u["resent"] + sum(n - 1 for n in u["items"].values()), accepted, answered))
+        self.upload = None
+
+
+def analyse(path: str | Path, progress: Callable[[float], None] | None = None, series: bool = False) -> LogAnalysis:
+    """Read the log at `path` once and compute its metrics (`progress(fraction)` now and then); `series`
+    also collects the planned routes and the lidar points (for the PNG)."""
+    reader = LogReader(path)
+    p = _Pass()
+    handlers: dict[int, Callable[[Any], None]] = {}
+
+    def pick(channel: Any) -> bool:
+        handler = _handler(p, channel, series)
+        if handler is not None:
+            handlers[channel.id] = handler
+        return handler is not None
+
+    counts = np.zeros(_MAX_CHANNELS, np.int64)
+    key_of = np.full(_MAX_CHANNELS, -2, np.int64)  # -2: not looked at yet, -1: no sequence kept
+    keys: dict[tuple[str, int, int], int] = {}
+    for batch in reader.batches(pick):
+        ids = batch.channel_ids
+        if len(ids) == 0:
+            continue
+        counts += np.bincount(ids, minlength=_MAX_CHANNELS)
+        p.t0 = int(batch.log_times.min()) if p.t0 is None else min(p.t0, int(batch.log_times.min()))
+        p.t1 = max(p.t1, int(batch.log_times.max()))
+        for cid in np.unique(ids[key_of[ids] == -2]):
+            key_of[cid] = _sequence_key(reader.channels[int(cid)], keys, p)
+        _sequence_gaps(p, key_of[ids], batch.sequences)
+        for channel, record in batch.picked:
+            handlers[channel.id](record)
+        if progress is not None:
+            progress(reader.position() / max(reader.size, 1))
+    p.counts = Counter({cid: int(counts[cid]) for cid in np.nonzero(counts)[0]})
+    return _finish(p, reader)
+
+
+_MAX_CHANNELS = 65536  # MCAP channel ids are uint16
+_json = json.JSONDecoder().raw_decode  # straight to the C scanner: json.loads' checks cost as much again
+
+
+def _sequence_key(channel: Any, keys: dict[tuple[str, int, int], int], p: _Pass) -> int:
+    """The index of the (link, sysid, compid) whose MAVLink sequence this channel's received messages carry."""
+    meta = channel.metadata
+    if not channel.topic.startswith("/mavlink/") or is_raw(channel) or meta.get("direction") != "in":
+        return -1
+    key = (meta.get("link", ""), int(meta.get("sysid", 0)), int(meta.get("compid", 0)))
+    if key not in keys:
+        keys[key] = len(keys)
+        p.seq[key] = _Sequence()
+    return keys[key]
+
+
+class _Sequence:
+    """One sender's MAVLink sequence as received: frames, frames lost, duplicates.
+
+    A jump forward over k numbers loses k - 1 frames; a frame that arrives after a later one (reordered)
+    takes its loss back; a number seen already (within the last half cycle) is a duplicate."""
+
+    def __init__(self) -> None:
+        self.highest = -1
+        self.received = 0
+        self.lost = 0
+        self.duplicates = 0
+        self.missing: set[int] = set()
+
+    def add_array(self, seqs: np.ndarray) -> None:
+        """`add`, with the common case (every number the one after the last) done at once."""
+        if len(seqs) and self.highest >= 0 and not self.missing:
+            steps = np.diff(seqs, prepend=self.highest) % 256
+            if (steps == 1).all():
+                self.received += len(seqs)
+                self.highest = int(seqs[-1])
+                return
+        self.add(seqs.tolist())
+
+    def add(self, seqs: list[int]) -> None:
+        for s in seqs:
+            if self.highest < 0:
+                self.highest, self.received = s, 1
+                continue
+            d = (s - self.highest) % 256
+            if 0 < d < 128:
+                for k in range(1, d):
+                    self.missing.add((self.highest + k) % 256)
+                self.lost += d - 1
+                self.highest = s
+                self.received += 1
+                if self.missing:  # a number half a cycle behind is a duplicate now, no longer a late frame
+                    self.missing = {m for m in self.missing if (s - m) % 256 < 128}
+            elif s in self.missing:
+                self.missing.discard(s)
+                self.lost -= 1
+                self.received += 1
+            else:
+                self.duplicates += 1
+
+
+def _sequence_gaps(p: _Pass, key_rows: np.ndarray, sequences: np.ndarray) -> None:
+    """Feed each sender's sequence numbers of this batch, in file order."""
+    states = list(p.seq.values())
+    for k in np.unique(key_rows[key_rows >= 0]):
+        states[k].add_array(sequences[key_rows == k])
+
+
+def _handler(p: _Pass, channel: Any, series: bool) -> Callable[[Any], None] | None:
+    """What to do with each message of this channel (None: count it only)."""
+    topic = channel.topic
+    if topic in _TOPICS:
+        if topic in ("/route", "/obstacles") and not series:
+            return None
+        return lambda record: _topic(p, topic, record)
+    if not topic.startswith("/mavlink/") or is_raw(channel):
+        return None
+    kind = topic[len("/mavlink/"):]
+    direction = "from" if from_vehicle(channel) else "to" if to_vehicle(channel) else ""
+    wanted = (direction == "from" and kind in _FROM_VEHICLE) or (direction == "to" and kind in _TO_VEHICLE)
+    if not wanted:
+        return None
+    sysid = int(channel.metadata.get("sysid", 0))
+    return lambda record: p.message(kind, direction, _json(record.data.decode())[0], record.log_time, sysid)
+
+
+def _topic(p: _Pass, topic: str, record: Any) -> None:
+    if topic == "/map":
+        p.last_map = record.data  # decoded once, at the end
+        return
+    data = json.loads(record.data)
+    if topic == "/planner/events":
+        p.events.append(data)
+    elif topic == "/route":
+        for entity in data["entities"]:
+            for line in entity["lines"]:
+                p.routes.append(np.array([[q["x"], q["y"]] for q in line["points"]], dtype=float).reshape(-1, 2))
+    elif topic == "/obstacles":
+        xyz = np.frombuffer(base64.b64decode(data["data"]), dtype="<f4").reshape(-1, 3)
+        p.obstacles.append(xyz[:, :2].astype(float))
+
+
+def _finish(p: _Pass, reader: LogReader) -> LogAnalysis:
+    if p.upload is not None:
+        p.end_upload(p.upload["last"], False, answered=False)
+    meta = reader.metadata.get("rover-planner", {})
+    problem = "" if reader.complete else (f"the log ends early, cut short or damaged ({reader.error}); "
+                                          "analysed what came before")
+    if not any(ch.topic.startswith("/mavlink/") for ch in reader.channels.values()):
+        problem = "; ".join(x for x in (problem, "it holds no MAVLink messages") if x)
+    a = LogAnalysis(str(reader.path), reader.complete, problem, meta.get("mission", ""))
+    a.wall_s = (p.t1 - p.t0) / 1e9 if p.t0 is not None else 0.0
+    a.uploads = p.uploads
+    a.collisions = len(p.collision_times)
+    a.waypoints_reached = len(p.reached)
+    a.plans = sum(e.get("kind") == "plan" for e in p.events)
+    a.replans = sum(e.get("kind") == "replan" for e in p.events)
+    a.planning_ms = [float(e["planning_ms"]) for e in p.events if e.get("kind") in ("plan", "replan")]
+    a.routes = p.routes
+    if p.obstacles:
+        a.obstacles = np.concatenate(p.obstacles)
+    a.links = [LinkQuality(link, sysid, compid, st.received, st.lost, st.duplicates)
+               for (link, sysid, compid), st in sorted(p.seq.items())]
+    a.messages = _message_counts(p.counts, reader)
+    a.obstacle_reports = a.messages.get("OBSTACLE_DISTANCE", Counter())["from vehicle"]
+    if p.last_map is not None:
+        g = json.loads(p.last_map)
+        cells = np.frombuffer(base64.b64decode(g["data"]), dtype=np.uint8)
+        a.grid = (cells.reshape(-1, g["column_count"]) > 0, float(g["cell_size"]["x"]))
+    if p.positions:
+        a.track = _track(p, meta)
+        _motion(a, a.track, p)
+        if a.grid is not None:
+            a.min_clearance_m = min_clearance(a.grid[0], a.grid[1], np.column_stack([a.track.east, a.track.north]))
+        for t in p.collision_times:
+            i = int(np.searchsorted(a.track.t, t / 1000.0, side="right")) - 1
+            a.collision_points.append((float(a.track.east[max(i, 0)]), float(a.track.north[max(i, 0)])))
+    return a
+
+
+def _message_counts(counts: Counter, reader: LogReader) -> dict[str, Counter]:
+    out: dict[str, Counter] = defaultdict(Counter)
+    for cid, n in counts.items():
+        ch = reader.channels[cid]
+        if not ch.topic.startswith("/mavlink/") or is_raw(ch):
+            continue
+        way = ("from vehicle" if from_vehicle(ch) else "to vehicle" if to_vehicle(ch) else
+               f"{ch.metadata.get('link', '')} {ch.metadata.get('direction', '')}")
+        out[ch.topic[len("/mavlink/"):]][way] += n
+    return dict(sorted(out.items()))
+
+
+def _track(p: _Pass, meta: dict[str, str]) -> Track:
+    pos = np.array(p.positions, dtype=float)
+    lat, lon = pos[:, 1] / 1e7, pos[:, 2] / 1e7
+    if "origin" in meta:
+        o_lat, o_lon, o_alt = (float(v) for v in meta["origin"].split(","))
+        origin = GeoPoint(o_lat, o_lon, o_alt)
+    else:  # a log without a mission (an imported tlog): metres from the first fix
+        origin = GeoPoint(float(lat[0]), float(lon[0]), 0.0)
+    east, north = geo_to_enu_arrays(origin, lat, lon)
+    speed = np.hypot(pos[:, 3], pos[:, 4]) / 100.0
+    t = pos[:, 0] / 1000.0
+    if p.attitude:
+        att = np.array(p.attitude, dtype=float)
+        heading = np.degrees(np.interp(t, att[:, 0] / 1000.0, np.unwrap(att[:, 1]))) % 360.0
+    else:
+        heading = np.degrees(np.arctan2(pos[:, 4], pos[:, 3])) % 360.0
+    return Track(t, east, north, speed, heading)
+
+
+def _motion(a: LogAnalysis, tr: Track, p: _Pass) -> None:
+    """Distance, time moving / pivoting / stopped, and turns driven."""
+    dt = np.diff(tr.t)
+    ok = (dt > 0) & (dt <= MAX_GAP_S)
+    a.sim_s = float(dt[dt > 0].sum())
+    yaw_rate = np.zeros(len(tr.t))
+    if p.attitude:
+        att = np.array(p.attitude, dtype=float)
+        yaw_rate = np.degrees(np.interp(tr.t, att[:, 0] / 1000.0, att[:, 2]))
+    moving = tr.speed[:-1] >= MOVING_M_S
+    # Distance only while moving at either end of a step: a standing GPS wanders without driving.
+    driving = ok & (moving | (tr.speed[1:] >= MOVING_M_S))
+    a.distance_m = float(np.hypot(np.diff(tr.east), np.diff(tr.north))[driving].sum())
+    pivoting = ~moving & (np.abs(yaw_rate[:-1]) >= PIVOT_DEG_S)
+    a.moving_s = float(dt[ok & moving].sum())
+    a.pivoting_s = float(dt[ok & pivoting].sum())
+    a.stopped_s = float(dt[ok & ~moving & ~pivoting].sum())
+    a.turns = _turns(p.attitude)
+
+
+def _turns(attitude: list[tuple[int, float, float]]) -> int:
+    if len(attitude) < 2:
+        return 0
+    att = np.array(attitude, dtype=float)
+    yaw = np.degrees(np.unwrap(att[:, 1]))
+    turning = np.abs(np.degrees(att[:, 2])) >= TURN_DEG_S
+    turns = 0
+    start = None
+    for i, on in enumerate(np.append(turning, False)):
+        if on and start is None:
+            start = max(i - 1, 0)
+        elif not on and start is not None:
+            if abs(yaw[min(i, len(yaw) - 1)] - yaw[start]) >= TURN_MIN_DEG:
+                turns += 1
+            start = None
+    return turns

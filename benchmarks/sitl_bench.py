@@ -18,8 +18,8 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from rover_planner.mission.plan import plan_mission
 from rover_planner.mission.schema import load_mission
-from rover_planner.planning.planner import plan_mission
 from rover_planner.telemetry.recorder import Recorder
 from sitl_stub.link import Link
 from sitl_stub.sim import AUTO, RATE_HZ, Requester, Simulator

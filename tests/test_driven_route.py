@@ -12,13 +12,14 @@ from hypothesis import strategies as st
 from sitl_harness import load, run_until
 
 from rover_planner.common.errors import NoRouteError
-from rover_planner.mission.schema import Mission, PlannerSettings, VehicleSettings, load_mission
+from rover_planner.mission.schema import Mission, load_mission
 from rover_planner.planning.amended_astar import AmendedAStar
 from rover_planner.planning.clearance import clearance
 from rover_planner.planning.driven_route import DriveModel, drivable_marks
 from rover_planner.planning.grid import GridMap
 from rover_planner.planning.planner import plan_route, planning_grid, resolve_turn_cost_m
 from rover_planner.planning.route import turning_point_indices
+from rover_planner.planning.settings import PlannerSettings, VehicleSettings
 from sitl_stub.link import Link
 from sitl_stub.sim import AUTO, HOLD, Simulator
 

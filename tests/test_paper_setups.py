@@ -9,8 +9,9 @@ from conftest import MISSIONS
 from dijkstra_oracle import move_allowed
 
 from rover_planner.common.errors import PaperMethodStuck
+from rover_planner.mission.plan import plan_mission
 from rover_planner.mission.schema import load_mission
-from rover_planner.planning.planner import plan_mission, planning_grid
+from rover_planner.planning.planner import planning_grid
 
 ALL = ["paper_setup1", "paper_setup2", "paper_setup3", "warehouse", "outdoor_site"]
 

@@ -26,11 +26,12 @@ from rover_planner.common.cli_parser import OneLineParser
 from rover_planner.common.errors import InputError, LogFileError, PlanningError, RoverPlannerError
 from rover_planner.mavlink.signing import resolve_key, signing_options
 from rover_planner.mavlink.signing import sysid_list as _sysids
-from rover_planner.mission.schema import ALGORITHMS, Mission, load_mission
+from rover_planner.mission.schema import Mission, load_mission
+from rover_planner.planning.settings import ALGORITHMS
 
 if TYPE_CHECKING:
     from rover_planner.mission.geo import GeoPoint
-    from rover_planner.planning.planner import Plan
+    from rover_planner.mission.plan import Plan
     from rover_planner.telemetry.recorder import Recorder
 
 # Each command imports what it uses: numba (planning) and pymavlink take a third of a second to load,
@@ -238,8 +239,8 @@ def _check_output(option: str, path: str | None, suffix: str | None = None) -> N
 
 def cmd_plan(args: argparse.Namespace) -> int:
     from rover_planner.mission.geo import GeoPoint
+    from rover_planner.mission.plan import home_point, plan_mission
     from rover_planner.mission.waypoint_files import WaypointMission, write_waypoint_file
-    from rover_planner.planning.planner import home_point, plan_mission
 
     _check_outputs(args)
     mission = load_mission(args.mission)
@@ -277,7 +278,7 @@ def _route_for_upload(path: str) -> tuple[GeoPoint, list[GeoPoint], str, Mission
     from rover_planner.mission.waypoint_files import read_waypoint_file
 
     if _is_mission(path):
-        from rover_planner.planning.planner import home_point, plan_mission
+        from rover_planner.mission.plan import home_point, plan_mission
 
         mission = load_mission(path)
         _prepare_core()

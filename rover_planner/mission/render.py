@@ -2,7 +2,7 @@
 
 Example:
     >>> from rover_planner.mission.schema import parse_mission
-    >>> from rover_planner.planning.planner import plan_mission
+    >>> from rover_planner.mission.plan import plan_mission
     >>> m = parse_mission("origin: {lat: 52, lon: 4}\\nmap: {size: [6, 4], resolution: 1}\\n"
     ...                   "start: [0, 0]\\ngoal: [5, 3]", "m.yaml")
     >>> import tempfile, os; path = os.path.join(tempfile.mkdtemp(), "r.png")
@@ -25,8 +25,9 @@ import numpy as np
 from matplotlib.colors import ListedColormap
 
 from rover_planner.common.errors import InputError
+from rover_planner.mission.plan import Plan
 from rover_planner.mission.schema import Mission
-from rover_planner.planning.planner import Plan, planning_grid
+from rover_planner.planning.planner import planning_grid
 
 _ROUTE_COLOURS = {"amended": "tab:blue", "astar": "tab:orange", "paper": "tab:purple"}
 

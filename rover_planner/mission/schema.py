@@ -28,39 +28,10 @@ from rover_planner.common.errors import MissionError
 from rover_planner.mission.geo import GeoPoint
 from rover_planner.mission.map_files import load_movingai, load_ros_map, parse_ascii
 from rover_planner.planning.grid import MAX_CELLS, GridMap
+from rover_planner.planning.settings import ALGORITHMS, PlannerSettings, VehicleSettings
 from rover_planner.planning.shapes import circle_mask, polygon_mask, rect_mask, segment_mask
 
-ALGORITHMS = ("amended", "astar", "paper")
 Cell = tuple[int, int]
-
-
-@dataclass(frozen=True)
-class PlannerSettings:
-    """How to search: algorithm, connectivity, turn cost (None = auto from the vehicle) and limits."""
-
-    algorithm: str = "amended"
-    connectivity: int = 4
-    turn_cost_m: float | None = None
-    heuristic: str = "auto"
-    max_planning_time_s: float = 30.0
-    max_expansions: int = 50_000_000
-
-
-@dataclass(frozen=True)
-class VehicleSettings:
-    """The rover: footprint radius and the ArduPilot Rover parameters that set its turn time."""
-
-    radius_m: float = 0.0
-    speed_m_s: float = 2.0  # WP_SPEED
-    accel_m_s2: float = 1.0  # ATC_ACCEL_MAX
-    pivot_rate_deg_s: float = 60.0  # WP_PIVOT_RATE
-    pivot_angle_deg: float = 60.0  # WP_PIVOT_ANGLE
-    pivot_delay_s: float = 0.0  # WP_PIVOT_DELAY
-    wp_radius_m: float | None = None  # WP_RADIUS; None: half a cell
-
-    def acceptance_radius_m(self, resolution: float) -> float:
-        """WP_RADIUS: `wp_radius_m`, or half a cell of `resolution` (the bundled simulator's default too)."""
-        return self.wp_radius_m if self.wp_radius_m is not None else resolution / 2
 
 
 @dataclass(frozen=True)
@@ -75,8 +46,8 @@ class Mission:
     start: Cell
     start_heading: float | None
     goals: list[Cell]
-    planner: PlannerSettings = PlannerSettings()
-    vehicle: VehicleSettings = VehicleSettings()
+    planner: PlannerSettings = field(default_factory=PlannerSettings)
+    vehicle: VehicleSettings = field(default_factory=VehicleSettings)
     files: list[Path] = field(default_factory=list)
 
 

@@ -20,11 +20,11 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from rover_planner.common.errors import PlanningError
+from rover_planner.mission.plan import plan_mission
 from rover_planner.mission.schema import Mission, load_mission
 from rover_planner.operations.drive import DriveOptions, drive
 from rover_planner.operations.mission_runner import known_grid
 from rover_planner.planning.grid import GridMap
-from rover_planner.planning.planner import plan_mission
 from rover_planner.telemetry.log_analysis import analyse
 from rover_planner.telemetry.recorder import Recorder
 from rover_planner.telemetry.run_log import RunLog

@@ -18,9 +18,10 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from rover_planner.common.errors import LinkLostError, RoverPlannerError
 from rover_planner.mavlink.signing import sign_connection
 from rover_planner.mavlink.vehicle_commands import connect, request_message, wait_vehicle
-from rover_planner.mission.schema import Mission, PlannerSettings
+from rover_planner.mission.schema import Mission
 from rover_planner.operations.mission_runner import MissionRun, RunSummary, known_grid
 from rover_planner.operations.sitl_process import SitlProcess
+from rover_planner.planning.settings import PlannerSettings
 from rover_planner.telemetry.recorder import Recorder
 from rover_planner.telemetry.run_log import RunLog
 

@@ -39,11 +39,13 @@ from rover_planner.mavlink.mission_protocol import TIMEOUT_S, MissionClient, mis
 from rover_planner.mavlink.param_client import read_params
 from rover_planner.mavlink.vehicle_commands import ROVER_MODES, Vehicle, arm, command, set_mode
 from rover_planner.mission.geo import GeoPoint, cells_to_geo, geo_to_enu
-from rover_planner.mission.schema import Mission, PlannerSettings
+from rover_planner.mission.plan import home_point
+from rover_planner.mission.schema import Mission
 from rover_planner.planning.grid import GridMap, inflate
 from rover_planner.planning.obstacle_map import cells_hit, obstacle_points, off_known
-from rover_planner.planning.planner import home_point, plan_route
+from rover_planner.planning.planner import plan_route
 from rover_planner.planning.route import route_metrics
+from rover_planner.planning.settings import PlannerSettings
 from rover_planner.telemetry.run_log import RunLog
 
 # Range in whole cm, position in 1e-7 deg, the pose carried forward between reports: a few cm.

@@ -35,9 +35,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from rover_planner.mission.schema import VehicleSettings
 from rover_planner.planning.clearance import shape_clearance
 from rover_planner.planning.search_core import is_cached
+from rover_planner.planning.settings import VehicleSettings
 
 _EPS = 1e-9
 # A corner cut is a curve, not the triangle: steering for a lookahead point on the next leg, the

@@ -1,27 +1,24 @@
-"""From a mission to a route: inflate the map, search each leg, keep the turning points.
+"""From a grid to a route: inflate the map, search every leg, choose the waypoints the vehicle drives.
 
-This is the pure core the CLI and (later) the mission service call: numpy arrays
-in, a Plan out, no I/O.
+Pure: numpy arrays and settings in, a RoutePlan out (mission/plan.py puts it on Earth).
 
 Example:
-    >>> from rover_planner.mission.schema import parse_mission
-    >>> m = parse_mission("origin: {lat: 52, lon: 4}\\nmap: {size: [5, 5], resolution: 1}\\n"
-    ...                   "start: [0, 0]\\ngoal: [4, 4]\\nplanner: {turn_cost_m: 3}", "m.yaml")
-    >>> plan = plan_mission(m)
-    >>> plan.metrics.turns, plan.metrics.length_m, len(plan.waypoints)
-    (1, 8.0, 3)
+    >>> import numpy as np
+    >>> from rover_planner.planning.grid import GridMap
+    >>> from rover_planner.planning.settings import PlannerSettings, VehicleSettings
+    >>> grid = GridMap(np.zeros((5, 5), dtype=bool), 1.0)
+    >>> r = plan_route(grid, (0, 0), [(4, 4)], None, PlannerSettings(turn_cost_m=3), VehicleSettings())
+    >>> r.metrics.turns, r.metrics.length_m, r.marks.tolist()
+    (1, 8.0, [0, 4, 8])
 """
 
 from __future__ import annotations
 
-import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
-from rover_planner.common.errors import MissionError, NoRouteError, PlanningLimitError
-from rover_planner.mission.geo import GeoPoint, cells_to_geo
-from rover_planner.mission.schema import Mission, PlannerSettings, VehicleSettings
+from rover_planner.common.errors import NoRouteError, PlanningLimitError
 from rover_planner.planning.amended_astar import AmendedAStar
 from rover_planner.planning.astar import AStar
 from rover_planner.planning.driven_route import DrivableMarks, DriveModel, drivable_marks
@@ -29,32 +26,8 @@ from rover_planner.planning.grid import GridMap, inflate
 from rover_planner.planning.paper_astar import paper_astar
 from rover_planner.planning.route import RouteMetrics, move_bearings, route_metrics, turning_point_indices
 from rover_planner.planning.search_core import SearchLimits, free_region_size
+from rover_planner.planning.settings import PlannerSettings, VehicleSettings
 from rover_planner.planning.turn_cost import auto_turn_cost_m
-
-
-@dataclass(frozen=True)
-class Waypoint:
-    """A turning point of the route: its cell and where that cell's centre is on Earth."""
-
-    x: int
-    y: int
-    lat: float
-    lon: float
-
-
-@dataclass(frozen=True)
-class Plan:
-    """A planned route over all goals, its measures, and the waypoints to upload."""
-
-    algorithm: str
-    connectivity: int
-    turn_cost_m: float
-    cells: np.ndarray
-    metrics: RouteMetrics
-    waypoints: list[Waypoint]
-    expanded: int
-    plan_ms: float
-    drive: DrivableMarks  # how the waypoints were chosen for the vehicle, and what faults are left
 
 
 @dataclass(frozen=True)
@@ -241,37 +214,3 @@ def _drivable(route: np.ndarray, goals: list[tuple[int, int]], grid: GridMap, mo
             i += 1
     return drivable_marks(route, np.union1d(turning_point_indices(route), goal_at), np.array(goal_at),
                           grid.blocked, grid.resolution, model, start_m)
-
-
-def plan_mission(
-    mission: Mission,
-    algorithm: str | None = None,
-    connectivity: int | None = None,
-    turn_cost_m: float | str | None = None,
-) -> Plan:
-    """Plan `mission`, optionally overriding its algorithm, connectivity and turn cost
-    (metres, or "auto" for the vehicle's pivot cost; None keeps the mission's)."""
-    t0 = time.perf_counter()
-    turn = mission.planner.turn_cost_m if turn_cost_m is None else None if turn_cost_m == "auto" else turn_cost_m
-    settings = replace(
-        mission.planner,
-        algorithm=algorithm or mission.planner.algorithm,
-        connectivity=connectivity or mission.planner.connectivity,
-        turn_cost_m=turn,
-    )
-    if settings.heuristic == "manhattan" and settings.connectivity == 8:
-        raise MissionError(mission.source, "planner.heuristic", "'manhattan'",
-                           "over-estimates on 8-connected grids; use octile or auto")
-    route = plan_route(mission.grid, mission.start, mission.goals, mission.start_heading, settings, mission.vehicle)
-    cells, metrics = route.cells, route.metrics
-    points = cells[route.marks]
-    geo = cells_to_geo(mission.origin, points, mission.grid.resolution)
-    waypoints = [Waypoint(int(x), int(y), p.lat, p.lon) for (x, y), p in zip(points.tolist(), geo, strict=True)]
-    return Plan(settings.algorithm, settings.connectivity, route.turn_cost_m, cells, metrics, waypoints, route.expanded,
-                (time.perf_counter() - t0) * 1000.0, route.drive)
-
-
-def home_point(mission: Mission) -> GeoPoint:
-    """ArduPilot's home (mission item 0): the start cell's centre at the origin's altitude."""
-    p = cells_to_geo(mission.origin, np.array([mission.start]), mission.grid.resolution)[0]
-    return GeoPoint(p.lat, p.lon, mission.origin.alt)

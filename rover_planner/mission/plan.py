@@ -1,0 +1,84 @@
+"""A mission planned: its route on Earth, the waypoints (lat/lon) to upload, and home.
+
+Example:
+    >>> from rover_planner.mission.schema import parse_mission
+    >>> m = parse_mission("origin: {lat: 52, lon: 4}\\nmap: {size: [5, 5], resolution: 1}\\n"
+    ...                   "start: [0, 0]\\ngoal: [4, 4]\\nplanner: {turn_cost_m: 3}", "m.yaml")
+    >>> plan = plan_mission(m)
+    >>> plan.metrics.turns, plan.metrics.length_m, len(plan.waypoints)
+    (1, 8.0, 3)
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from rover_planner.common.errors import MissionError
+from rover_planner.mission.geo import GeoPoint, cells_to_geo
+from rover_planner.mission.schema import Mission
+from rover_planner.planning.driven_route import DrivableMarks
+from rover_planner.planning.planner import plan_route
+from rover_planner.planning.route import RouteMetrics
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """A turning point of the route: its cell and where that cell's centre is on Earth."""
+
+    x: int
+    y: int
+    lat: float
+    lon: float
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A planned route over all goals, its measures, and the waypoints to upload."""
+
+    algorithm: str
+    connectivity: int
+    turn_cost_m: float
+    cells: np.ndarray
+    metrics: RouteMetrics
+    waypoints: list[Waypoint]
+    expanded: int
+    plan_ms: float
+    drive: DrivableMarks  # how the waypoints were chosen for the vehicle, and what faults are left
+
+
+
+def plan_mission(
+    mission: Mission,
+    algorithm: str | None = None,
+    connectivity: int | None = None,
+    turn_cost_m: float | str | None = None,
+) -> Plan:
+    """Plan `mission`, optionally overriding its algorithm, connectivity and turn cost
+    (metres, or "auto" for the vehicle's pivot cost; None keeps the mission's)."""
+    t0 = time.perf_counter()
+    turn = mission.planner.turn_cost_m if turn_cost_m is None else None if turn_cost_m == "auto" else turn_cost_m
+    settings = replace(
+        mission.planner,
+        algorithm=algorithm or mission.planner.algorithm,
+        connectivity=connectivity or mission.planner.connectivity,
+        turn_cost_m=turn,
+    )
+    if settings.heuristic == "manhattan" and settings.connectivity == 8:
+        raise MissionError(mission.source, "planner.heuristic", "'manhattan'",
+                           "over-estimates on 8-connected grids; use octile or auto")
+    route = plan_route(mission.grid, mission.start, mission.goals, mission.start_heading, settings, mission.vehicle)
+    cells, metrics = route.cells, route.metrics
+    points = cells[route.marks]
+    geo = cells_to_geo(mission.origin, points, mission.grid.resolution)
+    waypoints = [Waypoint(int(x), int(y), p.lat, p.lon) for (x, y), p in zip(points.tolist(), geo, strict=True)]
+    return Plan(settings.algorithm, settings.connectivity, route.turn_cost_m, cells, metrics, waypoints, route.expanded,
+                (time.perf_counter() - t0) * 1000.0, route.drive)
+
+
+def home_point(mission: Mission) -> GeoPoint:
+    """ArduPilot's home (mission item 0): the start cell's centre at the origin's altitude."""
+    p = cells_to_geo(mission.origin, np.array([mission.start]), mission.grid.resolution)[0]
+    return GeoPoint(p.lat, p.lon, mission.origin.alt)

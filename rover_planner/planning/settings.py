@@ -1,0 +1,70 @@
+"""The planner's parameters and the vehicle model it plans for.
+
+A mission file's `planner:` and `vehicle:` sections fill these (mission/schema.py checks the
+values); the planning core reads nothing else.
+
+Example:
+    >>> v = VehicleSettings(radius_m=0.3)
+    >>> v.acceptance_radius_m(0.25), PlannerSettings().algorithm
+    (0.125, 'amended')
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+ALGORITHMS = ("amended", "astar", "paper")
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """How to search.
+
+    Attributes:
+        algorithm (str, "amended"): one of ALGORITHMS; `amended` is exact f = g + h + p over
+            (cell, heading), `astar` the shortest route with turns ignored, `paper` the paper's
+            literal quadrant method.
+        connectivity (int, 4): 4 (the paper's) or 8 neighbours.
+        turn_cost_m (float | None, None): the cost of a 90-degree heading change in metres of
+            driving; None derives it from the vehicle's pivot time (turn_cost.py).
+        heuristic (str, "auto"): `auto`, `euclidean`, `manhattan` (4-connected only) or `octile`;
+            all admissible, so the choice changes the search effort, never the route's cost.
+        max_planning_time_s (float, 30.0): give up a search after this long (checked every few ms).
+        max_expansions (int, 50_000_000): give up a search after this many expanded states.
+    """
+
+    algorithm: str = "amended"
+    connectivity: int = 4
+    turn_cost_m: float | None = None
+    heuristic: str = "auto"
+    max_planning_time_s: float = 30.0
+    max_expansions: int = 50_000_000
+
+
+@dataclass(frozen=True)
+class VehicleSettings:
+    """The rover: its footprint and the ArduPilot Rover parameters that set how it drives waypoints.
+
+    Attributes:
+        radius_m (float, 0.0): footprint radius; obstacles are inflated by it, so routes keep clearance.
+        speed_m_s (float, 2.0): cruise speed (WP_SPEED).
+        accel_m_s2 (float, 1.0): acceleration (ATC_ACCEL_MAX).
+        pivot_rate_deg_s (float, 60.0): turn rate of a pivot (WP_PIVOT_RATE).
+        pivot_angle_deg (float, 60.0): heading changes above this stop and pivot; gentler ones are
+            cut as a curve (WP_PIVOT_ANGLE).
+        pivot_delay_s (float, 0.0): the pause after a pivot (WP_PIVOT_DELAY).
+        wp_radius_m (float | None, None): a waypoint this near counts as reached (WP_RADIUS); None is
+            half a cell.
+    """
+
+    radius_m: float = 0.0
+    speed_m_s: float = 2.0
+    accel_m_s2: float = 1.0
+    pivot_rate_deg_s: float = 60.0
+    pivot_angle_deg: float = 60.0
+    pivot_delay_s: float = 0.0
+    wp_radius_m: float | None = None
+
+    def acceptance_radius_m(self, resolution: float) -> float:
+        """WP_RADIUS: `wp_radius_m`, or half a cell of `resolution` (the bundled simulator's default too)."""
+        return self.wp_radius_m if self.wp_radius_m is not None else resolution / 2

@@ -1,0 +1,136 @@
+"""`rover-planner plan`: a mission planned, printed as a summary or JSON, written as waypoints or a PNG;
+and what every planning command does first (load the compiled core, check its output paths).
+
+Example:
+    >>> check_output("--png", "route.jpg", ".png")
+    Traceback (most recent call last):
+    ...
+    rover_planner.common.errors.InputError: route.jpg: --png: must name a .png file
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from rover_planner.common.errors import InputError, PlanningError
+from rover_planner.mission.schema import Mission, load_mission
+
+if TYPE_CHECKING:
+    from rover_planner.mission.plan import Plan
+
+
+def plan_json(mission: Mission, plan: Plan) -> dict:
+    """The `plan --json` object."""
+    m = plan.metrics
+    return {
+        "mission": mission.name,
+        "source": mission.source,
+        "algorithm": plan.algorithm,
+        "connectivity": plan.connectivity,
+        "turn_cost_m": plan.turn_cost_m,
+        "resolution_m": mission.grid.resolution,
+        "length_m": m.length_m,
+        "turns": m.turns,
+        "heading_change_deg": m.heading_change_deg,
+        "cost": m.cost_m,
+        "start": list(mission.start),
+        "start_heading": mission.start_heading,
+        "goals": [list(g) for g in mission.goals],
+        "cells": plan.cells.tolist(),
+        "waypoints": [{"x": w.x, "y": w.y, "lat": w.lat, "lon": w.lon} for w in plan.waypoints],
+        "expanded": plan.expanded,
+        "plan_ms": plan.plan_ms,
+        **plan.drive.figures(),
+    }
+
+
+def _summary(mission: Mission, plan: Plan, auto: bool) -> str:
+    g, m = mission.grid, plan.metrics
+    lines = [
+        f"mission {mission.name} ({mission.source}): {g.width}x{g.height} cells of {g.resolution} m",
+        f"{plan.algorithm}, {plan.connectivity}-connected, turn cost {plan.turn_cost_m:.2f} m"
+        + (" (auto, from the vehicle's pivot time)" if auto else ""),
+        f"route: {m.length_m:.2f} m, {m.turns} turn{'' if m.turns == 1 else 's'} ({m.heading_change_deg:.0f} deg), "
+        f"cost {m.cost_m:.2f} m, "
+        f"{len(plan.waypoints)} waypoints",
+        f"search: {plan.expanded} expansions in {plan.plan_ms:.1f} ms",
+    ]
+    mended = plan.drive.repaired
+    if mended:
+        lines.append(f"waypoints re-chosen {mended} time{'' if mended == 1 else 's'} so that the vehicle drives "
+                     "them clear (WP_RADIUS, cut corners)")
+    if plan.drive.faults:
+        lines.append(f"warning: {plan.drive.warning()}")
+    lines.append("   #  cell          lat            lon")
+    lines += [f"{i:4d}  {f'({w.x},{w.y})':12s}  {w.lat:.8f}  {w.lon:.8f}" for i, w in enumerate(plan.waypoints)]
+    return "\n".join(lines)
+
+
+def prepare_core() -> None:
+    """Load (or, the first time, compile) the search core before anything is timed."""
+    from rover_planner.planning.driven_route import mending_is_compiled
+    from rover_planner.planning.planner import warm_up
+    from rover_planner.planning.search_core import core_is_compiled
+
+    if not (core_is_compiled() and mending_is_compiled()):
+        print("rover-planner: compiling the planner core (first run only, a few seconds)...", file=sys.stderr,
+              flush=True)
+    warm_up()
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Refuse unusable output paths before planning, so nothing is half-written."""
+    from rover_planner.mission.waypoint_files import check_waypoint_path
+
+    if args.out:
+        check_waypoint_path(args.out)
+    check_output("--png", args.png, ".png")
+
+
+def check_output(option: str, path: str | None, suffix: str | None = None) -> None:
+    """An output file the command will write: the right kind, in a folder that exists."""
+    if not path:
+        return
+    if suffix and Path(path).suffix.lower() != suffix:
+        raise InputError(path, option, "", f"must name a {suffix} file")
+    if not Path(path).resolve().parent.is_dir():
+        raise InputError(path, option, "", "its folder does not exist")
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    from rover_planner.mission.geo import GeoPoint
+    from rover_planner.mission.plan import home_point, plan_mission
+    from rover_planner.mission.waypoint_files import WaypointMission, write_waypoint_file
+
+    _check_outputs(args)
+    mission = load_mission(args.mission)
+    prepare_core()
+    try:
+        plan = plan_mission(mission, args.algorithm, args.connectivity, args.turn_cost)
+        plans = [plan]
+        if args.png and args.compare:
+            for other in ("astar", "amended"):
+                if other != plan.algorithm:
+                    plans.append(plan_mission(mission, other, args.connectivity, args.turn_cost))
+    except PlanningError as e:
+        raise type(e)(f"{mission.source}: {e}") from None
+    if args.out:
+        route = WaypointMission(home_point(mission), [GeoPoint(w.lat, w.lon, 0.0) for w in plan.waypoints[1:]])
+        write_waypoint_file(args.out, route, cruise_speed_m_s=mission.vehicle.speed_m_s)
+    if args.png:
+        from rover_planner.mission.render import render_png  # matplotlib is slow to import: only when drawing
+
+        render_png(args.png, mission, plans)
+    if args.json:
+        print(json.dumps(plan_json(mission, plan)))
+    else:
+        auto = args.turn_cost == "auto" or (args.turn_cost is None and mission.planner.turn_cost_m is None)
+        print(_summary(mission, plan, auto))
+        for label, path in (("waypoints", args.out), ("image", args.png)):
+            if path:
+                print(f"wrote {label}: {Path(path)}")
+    return 0

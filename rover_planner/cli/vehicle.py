@@ -1,0 +1,197 @@
+"""The commands that drive a vehicle: `upload` (a route to a vehicle, verified), `run` (the main job),
+`serve` (beside a ground station) and `compare` (each algorithm driven in the simulator).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from rover_planner.cli.plan import check_output, prepare_core
+from rover_planner.common.errors import InputError, LogFileError
+from rover_planner.mavlink.signing import resolve_key
+from rover_planner.mission.schema import Mission, load_mission
+
+if TYPE_CHECKING:
+    from rover_planner.mission.geo import GeoPoint
+    from rover_planner.telemetry.recorder import Recorder
+
+
+def _route_for_upload(path: str) -> tuple[GeoPoint, list[GeoPoint], str, Mission | None]:
+    """Home and route from a mission (planned now) or a waypoint file, what it was, and the mission."""
+    from rover_planner.mission.geo import GeoPoint
+    from rover_planner.mission.waypoint_files import read_waypoint_file
+
+    if _is_mission(path):
+        from rover_planner.mission.plan import home_point, plan_mission
+
+        mission = load_mission(path)
+        prepare_core()
+        plan = plan_mission(mission)
+        route = [GeoPoint(w.lat, w.lon, 0.0) for w in plan.waypoints[1:]]
+        return home_point(mission), route, f"planned {plan.algorithm}: {plan.metrics.length_m:.1f} m", mission
+    wp = read_waypoint_file(path)
+    return wp.home, wp.waypoints, f"read {len(wp.waypoints)} waypoints", None
+
+
+def _transfer_progress(done: int, total: int) -> None:
+    """Progress of a long transfer on a terminal: one line, rewritten."""
+    if total >= 50 and sys.stderr.isatty() and (done % 25 == 0 or done == total):
+        print(f"\r  {done}/{total} items", end="\n" if done == total else "", file=sys.stderr, flush=True)
+
+
+def _signing_key(args: argparse.Namespace) -> bytes | None:
+    return resolve_key(args.signing_key, args.signing_passphrase, args.signing_key_file)
+
+
+def _open_recorder(args: argparse.Namespace, command: str) -> Recorder | None:
+    """The MCAP log of this command (before any link is opened, so a bad path stops nothing midway)."""
+    from rover_planner.telemetry.recorder import DEFAULT_MAX_BYTES, Recorder, default_log_path
+
+    if args.no_log:
+        return None
+    path = Path(args.log) if args.log else default_log_path(command)
+    if path.suffix.lower() != ".mcap":
+        raise LogFileError(str(path), "--log", "", "must name a .mcap file")
+    max_bytes = int(args.log_max_mb * 2**20) if args.log_max_mb else DEFAULT_MAX_BYTES
+    return Recorder(path, exclusive=not args.log, max_bytes=max_bytes)
+
+
+def _close_recorder(rec: Recorder | None) -> None:
+    if rec is not None:
+        rec.close()
+        if rec.failed:
+            print(f"rover-planner: log {rec.path} holds what was recorded before: {rec.failed}", file=sys.stderr,
+                  flush=True)
+        else:
+            print(f"rover-planner: log {rec.path} ({rec.messages} messages)", file=sys.stderr, flush=True)
+
+
+def cmd_upload(args: argparse.Namespace) -> int:
+    from rover_planner.mavlink.mission_protocol import MissionClient, mission_items
+    from rover_planner.mavlink.vehicle_commands import arm, mission_start
+    from rover_planner.operations.drive import vehicle_link
+    from rover_planner.telemetry.run_log import RunLog
+
+    home, route, what, mission = _route_for_upload(args.route)
+    rec = _open_recorder(args, "upload")
+    log = RunLog(rec, mission) if mission is not None else None
+    if log is not None:
+        log.session("upload", args.argv)
+    elif rec is not None:
+        rec.metadata("rover-planner", {"command": "upload", "argv": " ".join(args.argv), "route": args.route})
+        rec.attach_file(args.route)
+    try:
+        conn, vehicle = vehicle_link(args.connect, args.gcs_sysid, args.wait, rec, _signing_key(args))
+        try:
+            items = mission_items(home, route, vehicle.ardupilot)
+            client = MissionClient(conn, vehicle.sysid, vehicle.compid, progress=_transfer_progress)
+            report = client.upload(items)
+            client.verify(items)
+            text = (f"{what}; uploaded {report.items} items ({report.bytes} bytes, {report.retries} retries) to "
+                    f"vehicle {vehicle.sysid} in {report.seconds:.2f} s, verified")
+            if log is not None:
+                log.event("upload", "info", text, items=report.items, retries=report.retries,
+                          seconds=report.seconds, bytes=report.bytes)
+            print(text)
+            if args.start:
+                arm(conn, vehicle)
+                mission_start(conn, vehicle)
+                print("armed, mission started (AUTO)")
+        finally:
+            conn.close()
+    finally:
+        _close_recorder(rec)
+    return 0
+
+
+def _is_mission(path: str) -> bool:
+    return Path(path).suffix.lower() in (".yaml", ".yml")
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from rover_planner.operations.drive import DriveOptions, drive
+    from rover_planner.telemetry.run_log import RunLog
+
+    mission = load_mission(args.mission)
+    prepare_core()
+    settings = replace(mission.planner, algorithm=args.algorithm or mission.planner.algorithm,
+                       connectivity=args.connectivity or mission.planner.connectivity)
+    rec = _open_recorder(args, "run")
+    log = RunLog(rec, mission)
+    log.session("run", args.argv)
+    options = DriveOptions(args.connect, args.speedup, args.gcs_sysid, args.wait, args.timeout, _signing_key(args))
+    try:
+        s = drive(mission, Path(args.mission), settings, args.known, log, options)
+    except KeyboardInterrupt:
+        print("\nrover-planner: interrupted; the rover is told to HOLD", file=sys.stderr)
+        return 130
+    finally:
+        _close_recorder(rec)
+    print(f"goal reached: {s.travel_s:.1f} s travel (simulated), {s.distance_m:.1f} m, {s.turns} turns, "
+          f"{s.replans} replans, {s.collisions} collisions, planning {s.planning_ms:.0f} ms, {s.uploads} uploads")
+    return 0
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    from rover_planner.operations.service import PlannerService
+    from rover_planner.telemetry.run_log import RunLog
+
+    mission = load_mission(args.mission)
+    prepare_core()
+    rec = _open_recorder(args, "serve")
+    log = RunLog(rec, mission)
+    log.session("serve", args.argv)
+    try:
+        key = _signing_key(args)
+        if args.sign_gcs and key is None:
+            raise InputError("serve", "--sign-gcs", "", "needs a signing key (--signing-key, ...)")
+        service = PlannerService(mission, args.vehicle, args.gcs, args.known, args.gcs_sysid, args.wait, log=log,
+                                 signing_key=key, sign_gcs=args.sign_gcs, allowed_gcs=args.allow_gcs)
+        signal.signal(signal.SIGTERM, lambda *_: service.stop())
+        print(f"rover-planner: serving vehicle {service.vehicle.sysid} ({args.vehicle}) to {', '.join(args.gcs)}; "
+              "go-to commands are planned", flush=True)
+        try:
+            service.run()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            service.close()
+    finally:
+        _close_recorder(rec)
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from rover_planner.operations.compare import compare
+    from rover_planner.operations.compare_report import compare_json, render_compare_png, table
+    from rover_planner.operations.drive import DriveOptions
+
+    check_output("--md", args.md)
+    check_output("--png", args.png, ".png")
+    if args.repeats < 1:
+        raise InputError("compare", "--repeats", args.repeats, "must be at least 1")
+    for m in args.missions:
+        load_mission(m)  # every mission checked before the first drive
+    prepare_core()
+    rows = compare([Path(m) for m in args.missions], args.algorithms, args.known,
+                   DriveOptions(speedup=args.speedup), args.repeats, Path(args.logs) if args.logs else None,
+                   progress=lambda text: print(f"rover-planner: {text}...", file=sys.stderr, flush=True))
+    if args.md:
+        _write_text(args.md, table(rows, markdown=True) + "\n")
+    if args.png:
+        render_compare_png(args.png, rows)
+    print(json.dumps(compare_json(rows)) if args.json else table(rows))
+    return 0
+
+
+def _write_text(path: str, text: str) -> None:
+    try:
+        Path(path).write_text(text)
+    except OSError as e:
+        raise InputError(path, None, "", e.strerror or str(e)) from None

@@ -18,9 +18,11 @@ from __future__ import annotations
 import time
 from collections.abc import Hashable
 
-# Far above what any honest peer sends (a 1000-item upload on localhost runs at ~4000
-# frames/s), far below what one process can flood a socket with (~100,000/s).
-PEER_RATE = 10_000.0
+# Above what an honest peer sends (a 1000-item upload on localhost runs at ~4000 frames/s,
+# and fits in one burst), below what Python can parse from one socket while a flooder holds
+# the other core (8,150/s measured on a 2-core machine): a limit above that never triggers, the
+# parsing starves the loop instead. One process floods a socket with ~100,000/s.
+PEER_RATE = 5_000.0
 PEER_BURST = 5_000
 
 

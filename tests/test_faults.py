@@ -125,41 +125,45 @@ def test_a_collision_marks_what_the_rover_ran_into():
 def test_a_flood_of_requests_does_not_starve_the_vehicle():
     # One peer sends MISSION_REQUEST_INT and PARAM_REQUEST_LIST as fast as it can; the stub keeps its
     # simulated clock, its heartbeats and its mission protocol for everyone else, and says so once.
+    # The limit is lowered to 2,000 frames/s here (as in the serve flood test): how many frames a second
+    # Python parses from one socket depends on the machine, and below the limit nothing is dropped.
     from rover_planner.mavlink.mission_protocol import MissionClient, mission_items
+    from rover_planner.mavlink.rate_limit import RateLimit
     from rover_planner.mavlink.vehicle_commands import connect, wait_vehicle
     from rover_planner.mission.geo import GeoPoint
-    from rover_planner.operations.sitl_process import free_udp_port
+    from rover_planner.mission.schema import load_mission
 
-    port = free_udp_port()
-    stub = _stub(port)
-    gcs = connect(f"udpout:127.0.0.1:{port}")
-    flood = None
-    try:
-        vehicle = wait_vehicle(gcs, 20)
-        flood = subprocess.Popen([sys.executable, "-c", FLOODER, str(port), "6"], stdout=subprocess.PIPE, text=True)
-        time.sleep(1.0)  # the flood is on
-        boot = []
-        texts = []
-        deadline = time.monotonic() + 4.0  # within the flood's 6 s
-        while time.monotonic() < deadline and not (len(boot) >= 3 and any(t.startswith("flood") for t in texts)):
-            msg = gcs.recv_match(type=["SYSTEM_TIME", "STATUSTEXT"], blocking=True, timeout=0.5)
-            if msg is not None and msg.get_type() == "SYSTEM_TIME":
-                boot.append(msg.time_boot_ms / 1000.0)
-            elif msg is not None:
-                texts.append(msg.text)
-        home = GeoPoint(-35.363262, 149.165237, 584.0)
-        items = mission_items(home, [GeoPoint(-35.363262 + i * 1e-5, 149.165237) for i in range(1, 41)])
-        client = MissionClient(gcs, vehicle.sysid, vehicle.compid)
-        report = client.upload(items)
-        client.verify(items)
-        sent = int(flood.communicate(timeout=30)[0])
-    finally:
-        for p in (flood, stub):
-            if p is not None and p.poll() is None:
-                p.kill()
-                p.wait(timeout=10)
-        gcs.close()
-    assert sent > 50_000  # the flood really was one (frames in 6 s)
+    with simulator_thread(load_mission(MISSIONS / "paper_setup1.yaml"), speedup=2.0) as sim:
+        sim.link.limit = RateLimit(rate=2000.0, burst=1000)
+        port = sim.link.address[1]
+        gcs = connect(f"udpout:127.0.0.1:{port}")
+        flood = None
+        try:
+            vehicle = wait_vehicle(gcs, 20)
+            flood = subprocess.Popen([sys.executable, "-c", FLOODER, str(port), "6"], stdout=subprocess.PIPE,
+                                     text=True)
+            boot = []
+            texts = []
+            deadline = time.monotonic() + 5.0  # within the flood's 6 s
+            while time.monotonic() < deadline and not (len(boot) >= 3 and any(t.startswith("flood") for t in texts)):
+                msg = gcs.recv_match(type=["SYSTEM_TIME", "STATUSTEXT"], blocking=True, timeout=0.5)
+                if msg is not None and msg.get_type() == "SYSTEM_TIME":
+                    boot.append(msg.time_boot_ms / 1000.0)
+                elif msg is not None:
+                    texts.append(msg.text)
+            home = GeoPoint(-35.363262, 149.165237, 584.0)
+            items = mission_items(home, [GeoPoint(-35.363262 + i * 1e-5, 149.165237) for i in range(1, 41)])
+            client = MissionClient(gcs, vehicle.sysid, vehicle.compid)
+            report = client.upload(items)
+            client.verify(items)
+            sent = int(flood.communicate(timeout=30)[0])
+        finally:
+            if flood is not None and flood.poll() is None:
+                flood.kill()
+                flood.wait(timeout=10)
+            gcs.close()
+        flooded = sim.link.stats.flooded
+    assert sent > 50_000 and flooded > 0  # the flood really was one, and the limit dropped part of it
     # Its simulated clock kept running under the flood (how fast, in wall time, is the host's business:
     # a pace assert failed on a quiet 2-core machine, the flooder taking a core).
     assert len(boot) >= 2 and boot == sorted(boot) and boot[-1] > boot[0], boot

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 from conftest import MISSIONS
-from sitl_harness import simulator_thread, wall_mission
+from sitl_harness import WALL_MISSION, simulator_thread, wall_mission
 
 from rover_planner.telemetry.log_analysis import analyse
 from rover_planner.telemetry.log_reader import LogReader
@@ -28,8 +28,7 @@ def _run(*args: str, cwd: Path, timeout: float = 240) -> subprocess.CompletedPro
 @pytest.mark.parametrize("setup", [1, 2, 3])
 def test_paper_setups_in_the_unknown_environment(setup, tmp_path):
     # The planner knows none of the obstacles: it must discover them with the lidar and replan.
-    # 10x: the planner reacts in wall time, so a busy CI machine must not turn lag into a collision.
-    r = _run(str(MISSIONS / f"paper_setup{setup}.yaml"), "--known", "none", "--speedup", "10", cwd=tmp_path)
+    r = _run(str(MISSIONS / f"paper_setup{setup}.yaml"), "--known", "none", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     summary = r.stdout.strip().splitlines()[-1]
     m = re.search(r"(\d+) replans, (\d+) collisions", summary)
@@ -44,7 +43,7 @@ def test_paper_setups_in_the_unknown_environment(setup, tmp_path):
 
 
 def test_warehouse_with_hidden_pallets(tmp_path):
-    r = _run(str(MISSIONS / "warehouse.yaml"), "--speedup", "20", cwd=tmp_path)
+    r = _run(str(MISSIONS / "warehouse.yaml"), cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert re.search(r"goal reached: .* (\d+) replans, 0 collisions", r.stdout)
     logs = list((tmp_path / "logs").glob("run-*.mcap"))
@@ -57,7 +56,7 @@ def test_unreachable_goal_exits_3(tmp_path):
     path.write_text("origin: {lat: -35.36, lon: 149.16}\nmap: {size: [12, 12], resolution: 1.0}\n"
                     "world: {obstacles: [{rect: [[7, 7], [11, 7]]}, {rect: [[7, 7], [7, 11]]}]}\n"
                     "start: [1, 1]\ngoal: [10, 10]\nvehicle: {radius_m: 0.3, speed_m_s: 1.0}\n")
-    r = _run(str(path), "--speedup", "25", cwd=tmp_path)
+    r = _run(str(path), cwd=tmp_path)
     assert r.returncode == 3, r.stdout + r.stderr
     assert "goal (10,10) is enclosed" in r.stderr and "Traceback" not in r.stderr
     # The log keeps what happened up to the error, and the error itself.
@@ -90,9 +89,13 @@ def test_a_file_is_not_a_link_and_is_never_opened_or_run(tmp_path):
     assert not (tmp_path / "ran").exists()
 
 
-def test_ctrl_c_holds_the_rover():
-    with simulator_thread(wall_mission(), speedup=2.0) as sim:
-        proc = subprocess.Popen([sys.executable, "-m", "rover_planner", "run", str(MISSIONS / "paper_setup1.yaml"),
+def test_ctrl_c_holds_the_rover(tmp_path):
+    # The stub's own mission, 8 m to drive at 1x: the interrupt lands mid-drive, never after the goal (a
+    # different mission's route on this world was over in about a second of wall time, and the test raced it).
+    path = tmp_path / "wall.yaml"
+    path.write_text(WALL_MISSION)
+    with simulator_thread(wall_mission(), speedup=1.0) as sim:
+        proc = subprocess.Popen([sys.executable, "-m", "rover_planner", "run", str(path),
                                  "--connect", f"udpout:127.0.0.1:{sim.link.address[1]}", "--no-log"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:

@@ -60,8 +60,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="udpin:HOST:PORT (listen) or udpout:HOST:PORT (send to, as ArduPilot SITL does); "
                         "default udpout:127.0.0.1:14550")
     p.add_argument("--sysid", type=_number(1, 255), default=1, metavar="1-255")
-    p.add_argument("--speedup", type=_number(0.1, 1000.0), default=1.0,
-                   help="simulated seconds per wall second (0.1-1000)")
+    clock = p.add_mutually_exclusive_group()
+    clock.add_argument("--speedup", type=_number(0.1, 1000.0), default=1.0,
+                       help="simulated seconds per wall second (0.1-1000), free-running: the default, for any GCS")
+    clock.add_argument("--lockstep", action="store_true",
+                       help="advance only as far as the ground station grants (rover-planner's own drives; "
+                            "see docs/sitl.md), as fast as both can go")
     p.add_argument("--seed", type=int, default=0, help="seed of the link impairments")
     p.add_argument("--loss", type=_probability, default=0.0, help="probability a packet is dropped")
     p.add_argument("--duplicate", type=_probability, default=0.0, help="probability a packet is sent twice")
@@ -103,12 +107,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         if recorder is not None:
             recorder.close()
         return 2
-    sim = Simulator(mission, link, sysid=int(args.sysid), speedup=args.speedup, gcs_sysids=args.gcs_sysid)
+    sim = Simulator(mission, link, sysid=int(args.sysid), speedup=args.speedup, gcs_sysids=args.gcs_sysid,
+                    lockstep=args.lockstep)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: sim.stop())
     g = mission.world
     print(f"rover-sitl: vehicle {args.sysid} on {args.connect} (bound {link.address[0]}:{link.address[1]}), "
-          f"world {g.width}x{g.height} cells of {g.resolution} m, speedup {args.speedup:g}x", flush=True)
+          f"world {g.width}x{g.height} cells of {g.resolution} m, "
+          f"{'lock-step' if args.lockstep else f'speedup {args.speedup:g}x'}", flush=True)
     try:
         sim.run(args.duration)
     finally:

@@ -21,11 +21,13 @@ import random
 import select
 import socket
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from rover_planner.mavlink.lockstep import GRANT
 from rover_planner.mavlink.rate_limit import RateLimit
 from rover_planner.mavlink.signing import allow_unsigned, signing_timestamp
 from rover_planner.telemetry.recorder import Recorder
@@ -33,6 +35,7 @@ from rover_planner.telemetry.recorder import Recorder
 Peer = tuple[str, int]
 REORDER_HOLD_S = 0.05
 READ_BUDGET_S = 0.01  # per poll: the kernel drops what a flood leaves in the socket buffer
+_COMMAND_LONG = mavlink.MAVLINK_MSG_ID_COMMAND_LONG
 
 
 def parse_url(url: str) -> tuple[str, str, int]:
@@ -110,6 +113,8 @@ class Link:
         self.held: dict[str, _Delayed | None] = {"out": None, "in": None}
         self.order = 0
         self.stats = LinkStats()
+        # Latency and reordering count in this clock: wall time, or the simulation's when lock-stepped.
+        self.clock: Callable[[], float] = time.monotonic
         # What crosses the socket is recorded: after loss, with duplicates, at the moment it is sent or parsed.
         self.recorder = recorder
         if recorder is not None:
@@ -139,7 +144,7 @@ class Link:
         copies = 2 if imp.duplicate and rng.random() < imp.duplicate else 1
         for _ in range(copies):
             self.order += 1
-            item = _Delayed(time.monotonic() + imp.latency_ms / 1000.0, self.order, data, peer, msg)
+            item = _Delayed(self.clock() + imp.latency_ms / 1000.0, self.order, data, peer, msg)
             if imp.reorder and self.held[way] is None and rng.random() < imp.reorder:
                 self.held[way] = item  # released after the next packet: the two swap places
                 continue
@@ -153,7 +158,7 @@ class Link:
 
     def _release_held(self) -> None:
         """A packet held back for reordering goes after 50 ms even if none follows it."""
-        now = time.monotonic()
+        now = self.clock()
         for way, queue in (("out", self.outbox), ("in", self.inbox)):
             held = self.held[way]
             if held is not None and now - held.due > REORDER_HOLD_S:
@@ -163,22 +168,37 @@ class Link:
     def flush(self) -> None:
         """Send what is due in the outgoing delay queue."""
         self._release_held()
-        now = time.monotonic()
+        now = self.clock()
         while self.outbox and self.outbox[0].due <= now:
-            item = heapq.heappop(self.outbox)
-            try:
-                self.sock.sendto(item.data, item.peer)
-                self.stats.sent += 1
-                if self.recorder is not None:
-                    self.recorder.frame("udp", "out", item.data, item.msg)
-            except OSError:  # nobody listening (ICMP refused) or a full buffer: UDP drops it
-                self.stats.dropped += 1
+            self._send(heapq.heappop(self.outbox))
+
+    def send_control(self, msg: Any, peer: Peer) -> None:
+        """Send a lock-step answer: the simulation's clock, not the radio, so no impairment applies."""
+        data = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        self.order += 1
+        self._send(_Delayed(0.0, self.order, data, peer, msg))
+
+    def _send(self, item: _Delayed) -> None:
+        try:
+            self.sock.sendto(item.data, item.peer)
+            self.stats.sent += 1
+            if self.recorder is not None:
+                self.recorder.frame("udp", "out", item.data, item.msg)
+        except OSError:  # nobody listening (ICMP refused) or a full buffer: UDP drops it
+            self.stats.dropped += 1
 
     def poll(self, timeout: float = 0.0) -> list[tuple[Any, Peer]]:
-        """Read every waiting datagram (waiting up to `timeout` s for the first); parsed messages."""
+        """Read every waiting datagram (waiting up to `timeout` s for the first); parsed messages due now."""
         self.flush()
         if timeout > 0:
             select.select([self.sock], [], [], timeout)
+        self.read()
+        return self.due()
+
+    def read(self) -> None:
+        """Take the waiting datagrams off the socket (for at most READ_BUDGET_S) into the inbox, impaired;
+        a lock-step grant passes unimpaired, in its place."""
         stop = time.monotonic() + READ_BUDGET_S
         while True:
             try:
@@ -188,13 +208,19 @@ class Link:
             except OSError:  # e.g. ECONNREFUSED from an earlier udpout send
                 continue
             now = time.monotonic()
-            if self.limit.allow(peer, now):
+            if _is_grant_frame(data):
+                self.order += 1
+                heapq.heappush(self.inbox, _Delayed(self.clock(), self.order, data, peer))
+            elif self.limit.allow(peer, now):
                 self._impaired("in", data, peer, self.inbox)
             else:
                 self.stats.flooded += 1
             if now > stop:
                 break
-        now = time.monotonic()
+
+    def due(self) -> list[tuple[Any, Peer]]:
+        """The messages of the inbox whose delay is over, parsed, in order."""
+        now = self.clock()
         out: list[tuple[Any, Peer]] = []
         while self.inbox and self.inbox[0].due <= now:
             item = heapq.heappop(self.inbox)
@@ -232,3 +258,10 @@ class Link:
 
     def close(self) -> None:
         self.sock.close()
+
+
+def _is_grant_frame(data: bytes) -> bool:
+    """Whether a datagram is one MAVLink 2 COMMAND_LONG carrying a lock-step grant (read off the bytes:
+    it must pass before the impairments, which parse nothing). The command is at payload offset 28."""
+    return (len(data) >= 12 + 30 and data[0] == 0xFD and int.from_bytes(data[7:10], "little") == _COMMAND_LONG
+            and data[1] >= 30 and int.from_bytes(data[38:40], "little") == GRANT)

@@ -1,15 +1,19 @@
 """The simulated rover: one loop in simulated time tying vehicle, world, link and services.
 
-Physics runs at a fixed 50 Hz of simulated time, `speedup` times faster than wall
-time (as fast as it can when the machine is slower). Every MAVLink timestamp is
-simulated time; protocol timeouts (mission retries) are wall time, as a ground
-station's are. Deterministic for a given seed and speedup as far as the physics
-goes; what arrives over UDP, and when, is the only outside input.
+Physics runs at a fixed 50 Hz of simulated time. Free-running, the clock goes `speedup`
+times faster than wall time (as fast as it can when the machine is slower), protocol
+timeouts (mission retries, the GCS failsafe) count wall time as a ground station's do,
+and what arrives over UDP, and when, is the only outside input. Lock-stepped
+(`lockstep=True`, rover_planner/mavlink/lockstep.py), the clock advances only as far as
+the controlling ground station grants, frames are handled at the start of a window, and
+everything (latency, timeouts, the failsafe) counts simulated time: the same inputs give
+the same drive on any machine.
 """
 
 from __future__ import annotations
 
 import math
+import select
 import struct
 import time
 from dataclasses import dataclass
@@ -18,6 +22,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from rover_planner.mavlink.lockstep import grant_ack, is_grant
 from rover_planner.mission.geo import GeoPoint, enu_to_geo, geo_to_enu
 from rover_planner.mission.schema import Mission
 from sitl_stub.command_server import ACCEPTED, DENIED, FAILED, CommandServer
@@ -62,11 +67,17 @@ class Simulator:
     """An ArduPilot-Rover-like vehicle on `link`, driving in `mission.world`."""
 
     def __init__(self, mission: Mission, link: Link, *, sysid: int = 1, speedup: float = 1.0,
-                 gcs_sysids: frozenset[int] | None = None) -> None:
+                 gcs_sysids: frozenset[int] | None = None, lockstep: bool = False) -> None:
         self.link = link
+        self.lockstep = lockstep
+        self.tick = 0  # loop ticks run (lock-step grants count in them)
+        # What timeouts count: the simulation's own time when lock-stepped, else the wall clock.
+        self.clock = (lambda: self.t) if lockstep else time.monotonic
+        if lockstep:
+            link.clock = self.clock
         self.gcs_sysids = gcs_sysids  # None: anyone may command; else only these (others still heard)
         self.ignored: dict[int, int] = {}  # sysid -> control messages ignored (not on the allow-list)
-        self.gcs_heard: float | None = None  # wall time of SYSID_MYGCS's last HEARTBEAT
+        self.gcs_heard: float | None = None  # `clock()` of SYSID_MYGCS's last HEARTBEAT
         self.gcs_failsafe = False
         self.sysid = sysid
         self.speedup = speedup
@@ -79,7 +90,7 @@ class Simulator:
         self.home = GeoPoint(home.lat, home.lon, mission.origin.alt)
         self.params = Params.for_mission(mission, sysid)
         self.missions = MissionServer(self.reply, lambda: home_item(self.home.lat, self.home.lon, self.home.alt),
-                                      on_change=self._mission_changed)
+                                      clock=self.clock, on_change=self._mission_changed)
         self.missions.current = lambda: self.current
         self.param_server = ParamServer(self.params, self.reply)
         self.commands = CommandServer(self, self.reply)
@@ -126,6 +137,9 @@ class Simulator:
 
     def run(self, duration: float | None = None) -> None:
         """Run until `stop()` or `duration` simulated seconds."""
+        if self.lockstep:
+            self._run_lockstep(duration)
+            return
         dt = 1.0 / RATE_HZ
         wall0 = time.monotonic()
         while not self.stopped and (duration is None or self.t < duration):
@@ -134,22 +148,65 @@ class Simulator:
             for msg, address in self.link.poll(timeout=min(max(wait, 0.0), 0.05)):
                 self.dispatch(msg, address)
             self._check_gcs_failsafe()
-            while self.link.new_offenders:
-                host, port = self.link.new_offenders.pop(0)
-                self.statustext(mavlink.MAV_SEVERITY_WARNING, f"unsigned frames from {host}:{port} refused")
-            while self.link.limit.new_offenders:
-                host, port = self.link.limit.new_offenders.pop(0)
-                self.statustext(mavlink.MAV_SEVERITY_WARNING, f"flood from {host}:{port}: frames dropped")
+            self._report_offenders()
             if time.monotonic() >= due:
                 self.step(dt)
+
+    def _report_offenders(self) -> None:
+        while self.link.new_offenders:
+            host, port = self.link.new_offenders.pop(0)
+            self.statustext(mavlink.MAV_SEVERITY_WARNING, f"unsigned frames from {host}:{port} refused")
+        while self.link.limit.new_offenders:
+            host, port = self.link.limit.new_offenders.pop(0)
+            self.statustext(mavlink.MAV_SEVERITY_WARNING, f"flood from {host}:{port}: frames dropped")
+
+    def _run_lockstep(self, duration: float | None) -> None:
+        """Windows of simulated time as the ground station grants them: what reached us before the grant
+        is handled at the window's first tick (what came after it waits for the next window); a window
+        that handled anything ends after that tick, so each request and answer costs one loop."""
+        dt = 1.0 / RATE_HZ
+        backlog: list[tuple[Any, tuple[str, int]]] = []
+        first = True
+        while not self.stopped and (duration is None or self.t < duration):
+            # A grant for a tick we stand at or beyond is a copy (sent again while we were starting): no window.
+            grant = next((i for i, (m, _) in enumerate(backlog)
+                          if is_grant(m) and self._for_us(m) and int(m.param1) > self.tick), None)
+            if grant is None:
+                self.link.flush()
+                select.select([self.link.sock], [], [], 0.05)
+                self.link.read()
+                backlog += self.link.due()
+                continue
+            before, (msg, address), backlog = backlog[:grant], backlog[grant], backlog[grant + 1:]
+            before = [(m, a) for m, a in before if not is_grant(m)]
+            if first:  # who spoke before the first grant did not know the clock yet: unheard, as if before boot
+                before, first = [], False
+            for m, a in before:
+                self.dispatch(m, a)
+            handled, ran = bool(before), 0
+            while self.tick < int(msg.param1) and not (handled and ran):
+                self._check_gcs_failsafe()
+                self._report_offenders()
+                self.step(dt)
+                self.tick += 1
+                ran += 1
+                for m, a in self.link.due():  # what a latency held back comes in at its tick
+                    if is_grant(m):
+                        backlog.append((m, a))
+                    else:
+                        self.dispatch(m, a)
+                        handled = True
+            self.link.flush()
+            self.link.send_control(grant_ack(self.tick, msg.get_srcSystem(), msg.get_srcComponent()), address)
 
     def _check_gcs_failsafe(self) -> None:
         """ArduPilot Rover's GCS failsafe: no heartbeat from SYSID_MYGCS for FS_TIMEOUT (once one was heard)
         while armed, with FS_GCS_ENABLE set: FS_ACTION (RTL or Hold), unless FS_GCS_ENABLE is 2 and the
-        rover is in AUTO. Counted in wall seconds: the GCS beats in wall time however fast the simulation."""
+        rover is in AUTO. Counted in wall seconds (the GCS beats in wall time however fast the simulation),
+        or in simulated seconds when lock-stepped."""
         if self.gcs_heard is None or not self.params["FS_GCS_ENABLE"]:
             return
-        silent = time.monotonic() - self.gcs_heard > self.params["FS_TIMEOUT"]
+        silent = self.clock() - self.gcs_heard > self.params["FS_TIMEOUT"]
         if silent and not self.gcs_failsafe and self.armed:
             self.gcs_failsafe = True
             self.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Failsafe: GCS")
@@ -164,15 +221,17 @@ class Simulator:
     def stop(self) -> None:
         self.stopped = True
 
+    def _for_us(self, msg: Any) -> bool:
+        return getattr(msg, "target_system", 0) in (0, self.sysid)
+
     def dispatch(self, msg: Any, address: tuple[str, int]) -> None:
         """Hand one received message to the service it belongs to."""
-        target = getattr(msg, "target_system", 0)
-        if target not in (0, self.sysid):
+        if not self._for_us(msg):
             return  # for another vehicle
         who = Requester(address, msg.get_srcSystem(), msg.get_srcComponent())
         kind = msg.get_type()
         if kind == "HEARTBEAT" and msg.type == mavlink.MAV_TYPE_GCS and who.sysid == self.params["SYSID_MYGCS"]:
-            self.gcs_heard = time.monotonic()
+            self.gcs_heard = self.clock()
         if self.gcs_sysids is not None and who.sysid not in self.gcs_sysids and kind not in PASSIVE:
             if who.sysid not in self.ignored:
                 self.statustext(mavlink.MAV_SEVERITY_WARNING, f"sysid {who.sysid} not allowed to command")

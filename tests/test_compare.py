@@ -24,7 +24,7 @@ def _compare(*args: str, timeout: float = 180) -> subprocess.CompletedProcess[st
 @pytest.fixture(scope="module")
 def unknown(tmp_path_factory):
     d = tmp_path_factory.mktemp("compare")
-    r = _compare(*PAPER, "--known", "none", "--speedup", "20", "--repeats", "3", "--json", "--md",
+    r = _compare(*PAPER, "--known", "none", "--repeats", "3", "--json", "--md",
                  str(d / "table.md"), "--png", str(d / "bars.png"), "--logs", str(d / "logs"))
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout), d

@@ -253,7 +253,7 @@ def _limit_file_size() -> None:
 
 def test_disk_full_mid_run_warns_and_the_mission_goes_on(tmp_path):
     log = tmp_path / "full.mcap"
-    r = _planner("run", str(MISSION), "--known", "none", "--speedup", "10", "--log", str(log),
+    r = _planner("run", str(MISSION), "--known", "none", "--log", str(log),
                  preexec_fn=_limit_file_size)
     assert r.returncode == 0, r.stderr
     assert "goal reached" in r.stdout

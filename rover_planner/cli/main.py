@@ -54,6 +54,16 @@ def _positive_mb(text: str) -> float:
     return value
 
 
+def _speedup(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not 0.1 <= value <= 1000.0:
+        raise argparse.ArgumentTypeError(f"expected a speed-up from 0.1 to 1000, not {text!r}")
+    return value
+
+
 def _algorithms(text: str) -> list[str]:
     names = [t.strip() for t in text.split(",") if t.strip()]
     bad = [n for n in names if n not in ALGORITHMS]
@@ -88,7 +98,11 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="the main job: plan, upload, drive, replan around what the rover sees")
     run.add_argument("mission", help="mission YAML file")
     run.add_argument("--connect", help="vehicle connection; without it the bundled simulator is started")
-    run.add_argument("--speedup", type=float, default=20.0, help="simulator speed-up when it is started (default 20)")
+    run.add_argument("--speedup", type=_speedup, metavar="N",
+                     help="run the started simulator free, N times real time (default: lock-stepped, as fast as "
+                          "the CPU allows, the same drive on any machine)")
+    run.add_argument("--lockstep", action="store_true",
+                     help="with --connect: the vehicle is a rover-sitl started with --lockstep; grant it its time")
     run.add_argument("--algorithm", choices=ALGORITHMS, help="override planner.algorithm")
     run.add_argument("--connectivity", type=int, choices=(4, 8), help="override planner.connectivity")
     run.add_argument("--known", choices=("map", "none", "world"), default="map",
@@ -125,7 +139,8 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--known", choices=("none", "full", "map"), default="none",
                      help="what the planner knows at the start: nothing (default; the paper's unknown "
                           "environment, obstacles found by the lidar), the true world, or the mission's map")
-    cmp.add_argument("--speedup", type=float, default=20.0, help="simulator speed-up (default 20)")
+    cmp.add_argument("--speedup", type=_speedup, metavar="N",
+                     help="run the simulator free, N times real time (default: lock-stepped)")
     cmp.add_argument("--repeats", type=int, default=5, help="plans timed per row; the median is shown (default 5)")
     cmp.add_argument("--md", metavar="FILE", help="also write the table as Markdown")
     cmp.add_argument("--png", metavar="FILE", help="a grouped bar chart of travel time and turns")
@@ -167,6 +182,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("--png, --udp and --tlog take a single log")
     if args.command == "replay" and args.rate != "1" and not args.udp:
         parser.error("--rate paces --udp; give --udp URL too")
+    if args.command == "run" and args.connect and args.speedup is not None:
+        parser.error("--speedup sets the simulator run starts; a vehicle named by --connect keeps its own clock")
+    if args.command == "run" and args.lockstep and not args.connect:
+        parser.error("--lockstep is for a vehicle named by --connect (the simulator run starts is lock-stepped)")
     if args.command in ("run", "upload", "compare"):
         # `timeout`, systemd and docker stop send SIGTERM: stop as on Ctrl-C (HOLD, logs closed, summary written).
         signal.signal(signal.SIGTERM, _interrupt)

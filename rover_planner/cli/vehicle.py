@@ -125,7 +125,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     rec = _open_recorder(args, "run")
     log = RunLog(rec, mission)
     log.session("run", args.argv)
-    options = DriveOptions(args.connect, args.speedup, args.gcs_sysid, args.wait, args.timeout, _signing_key(args))
+    options = DriveOptions(args.connect, args.speedup, args.lockstep, args.gcs_sysid, args.wait, args.timeout,
+                           _signing_key(args))
     try:
         s = drive(mission, Path(args.mission), settings, args.known, log, options)
     except KeyboardInterrupt:
@@ -134,7 +135,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     finally:
         _close_recorder(rec)
     print(f"goal reached: {s.travel_s:.1f} s travel (simulated), {s.distance_m:.1f} m, {s.turns} turns, "
-          f"{s.replans} replans, {s.collisions} collisions, planning {s.planning_ms:.0f} ms, {s.uploads} uploads")
+          f"{s.replans} replans, {s.collisions} collisions, planning {s.planning_ms:.0f} ms, {s.uploads} uploads; "
+          f"{s.clock} clock, {s.realtime_factor:.0f}x real time")
     return 0
 
 

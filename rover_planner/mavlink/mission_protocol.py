@@ -16,7 +16,6 @@ Example:
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -24,6 +23,7 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from rover_planner.common.errors import MissionTransferError
+from rover_planner.mavlink.lockstep import link_clock, recv
 from rover_planner.mission.geo import GeoPoint
 
 TIMEOUT_S = 1.5
@@ -86,17 +86,19 @@ class MissionClient:
     def __init__(self, conn: Any, target_system: int, target_component: int = 1,
                  progress: Callable[[int, int], None] | None = None) -> None:
         self.conn = conn
+        self.clock = link_clock(conn)
         self.target = (target_system, target_component)
         self.progress = progress or (lambda done, total: None)
 
     def _recv(self, kinds: list[str], timeout: float) -> Any:
-        """The next message of `kinds` from the target vehicle within `timeout` seconds, or None."""
-        deadline = time.monotonic() + timeout
+        """The next message of `kinds` from the target vehicle within `timeout` seconds (of the link's
+        clock), or None."""
+        deadline = self.clock() + timeout
         while True:
-            left = deadline - time.monotonic()
+            left = deadline - self.clock()
             if left <= 0:
                 return None
-            msg = self.conn.recv_match(type=kinds, blocking=True, timeout=left)
+            msg = recv(self.conn, kinds, left)
             if msg is not None and (msg.get_srcSystem(), msg.get_srcComponent()) == self.target:
                 return msg
 
@@ -116,7 +118,7 @@ class MissionClient:
     def upload(self, items: list[MissionItem]) -> TransferReport:
         """Upload `items`; raises MissionTransferError on a NAK or when the vehicle goes silent
         (5 timeouts of 1.5 s in a row). The vehicle keeps its old mission in either case."""
-        t0 = time.monotonic()
+        t0 = self.clock()
         vehicle = self.target[0]
         retries = silent = 0
         highest = -1
@@ -138,7 +140,7 @@ class MissionClient:
                 continue
             if msg.get_type() == "MISSION_ACK":
                 if msg.type == mavlink.MAV_MISSION_ACCEPTED and highest == len(items) - 1:
-                    return TransferReport(len(items), sent, retries, time.monotonic() - t0)
+                    return TransferReport(len(items), sent, retries, self.clock() - t0)
                 if msg.type == mavlink.MAV_MISSION_ACCEPTED:
                     continue  # a stale ACK of an earlier transfer
                 raise MissionTransferError(f"vehicle {vehicle} rejected the mission at item {max(highest, 0)} of "
@@ -187,9 +189,9 @@ class MissionClient:
         the mission back along it."""
         for _ in range(RETRIES + 1):
             self.conn.mav.mission_set_current_send(*self.target, seq)
-            deadline = time.monotonic() + TIMEOUT_S
-            while time.monotonic() < deadline:
-                msg = self._recv(["MISSION_CURRENT"], deadline - time.monotonic())
+            deadline = self.clock() + TIMEOUT_S
+            while self.clock() < deadline:
+                msg = self._recv(["MISSION_CURRENT"], deadline - self.clock())
                 if msg is not None and (msg.seq == seq or (or_later and msg.seq > seq)):
                     return
         raise MissionTransferError(f"vehicle {self.target[0]} did not make item {seq} current")

@@ -11,9 +11,9 @@ Example (against a running vehicle):
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
+from rover_planner.mavlink.lockstep import link_clock, recv
 from rover_planner.mavlink.vehicle_commands import ACK_TIMEOUT_S, RETRIES, Vehicle
 
 
@@ -21,13 +21,13 @@ def read_params(conn: Any, vehicle: Vehicle, names: list[str], timeout_s: float 
                 retries: int = RETRIES) -> dict[str, float]:
     """The vehicle's values of `names` (those it answered for)."""
     values: dict[str, float] = {}
+    clock = link_clock(conn)
     for name in names:
         for _ in range(retries):
             conn.mav.param_request_read_send(vehicle.sysid, vehicle.compid, name.encode(), -1)
-            deadline = time.monotonic() + timeout_s
-            while name not in values and time.monotonic() < deadline:
-                msg = conn.recv_match(type="PARAM_VALUE", blocking=True,
-                                      timeout=max(0.01, deadline - time.monotonic()))
+            deadline = clock() + timeout_s
+            while name not in values and clock() < deadline:
+                msg = recv(conn, ["PARAM_VALUE"], deadline - clock())
                 if msg is not None and msg.get_srcSystem() == vehicle.sysid:
                     values.setdefault(msg.param_id, float(msg.param_value))
             if name in values:

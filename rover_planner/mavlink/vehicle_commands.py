@@ -12,6 +12,7 @@ Example:
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import stat
 import time
@@ -23,6 +24,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from rover_planner.common.errors import VehicleError
+from rover_planner.mavlink.lockstep import link_clock, recv
 
 ROVER_MODES = {"MANUAL": 0, "ACRO": 1, "STEERING": 3, "HOLD": 4, "LOITER": 5, "AUTO": 10, "RTL": 11,
                "SMART_RTL": 12, "GUIDED": 15}
@@ -88,11 +90,12 @@ def wait_vehicle(conn: Any, timeout_s: float = 10.0) -> Vehicle:
     """The first vehicle (not a GCS) whose HEARTBEAT arrives within `timeout_s`; our own
     heartbeats make a udpout or udpin vehicle aware of us meanwhile."""
     deadline = time.monotonic() + timeout_s
-    next_beat = 0.0
+    clock = link_clock(conn)  # beats in the vehicle's time when lock-stepped: the same frames on any machine
+    next_beat = -math.inf
     while time.monotonic() < deadline:
-        if time.monotonic() >= next_beat:
+        if clock() >= next_beat:
             conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-            next_beat = time.monotonic() + 1.0
+            next_beat = clock() + 1.0
         msg = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.25)
         if msg is not None and msg.type != mavlink.MAV_TYPE_GCS and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID:
             return Vehicle(msg.get_srcSystem(), msg.get_srcComponent(), msg.autopilot, msg.type)
@@ -107,11 +110,12 @@ def command(conn: Any, vehicle: Vehicle, cmd: int, *params: float, timeout_s: fl
     p = [*params, *([0.0] * (7 - len(params)))]
     name = mavlink.enums["MAV_CMD"][cmd].name if cmd in mavlink.enums["MAV_CMD"] else str(cmd)
     kinds = ["COMMAND_ACK", "HEARTBEAT"] if in_effect is not None else ["COMMAND_ACK"]
+    clock = link_clock(conn)
     for confirmation in range(retries + 1):
         conn.mav.command_long_send(vehicle.sysid, vehicle.compid, cmd, confirmation, *p)
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            ack = conn.recv_match(type=kinds, blocking=True, timeout=deadline - time.monotonic())
+        deadline = clock() + timeout_s
+        while clock() < deadline:
+            ack = recv(conn, kinds, deadline - clock())
             if ack is None or ack.get_srcSystem() != vehicle.sysid:
                 continue
             if ack.get_type() == "HEARTBEAT":

@@ -16,6 +16,7 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from rover_planner.common.errors import LinkLostError, RoverPlannerError
+from rover_planner.mavlink.lockstep import LockStep
 from rover_planner.mavlink.signing import sign_connection
 from rover_planner.mavlink.vehicle_commands import connect, request_message, wait_vehicle
 from rover_planner.mission.schema import Mission
@@ -31,7 +32,8 @@ class DriveOptions:
     """How to reach the vehicle and how long to wait for it."""
 
     connect_url: str | None = None  # None: start the bundled simulator
-    speedup: float = 20.0
+    speedup: float | None = None  # the started simulator's free-running speed-up; None: lock-stepped
+    lockstep: bool = False  # with connect_url: the vehicle is a simulator started with --lockstep
     gcs_sysid: int = 255
     wait_s: float = 10.0
     timeout_s: float = 600.0
@@ -39,14 +41,17 @@ class DriveOptions:
 
 
 def vehicle_link(url: str, gcs_sysid: int, wait_s: float, rec: Recorder | None,
-                 signing_key: bytes | None = None) -> tuple[Any, Any]:
+                 signing_key: bytes | None = None, lockstep: bool = False) -> tuple[Any, Any]:
     """Connect, record the link, find the vehicle, and ask it for its AUTOPILOT_VERSION (for the log; asked
-    with or without one, so that recording does not change what goes over the link)."""
+    with or without one, so that recording does not change what goes over the link). `lockstep`: grant the
+    (simulated) vehicle its time whenever we wait for it (mavlink/lockstep.py)."""
     conn = connect(url, gcs_sysid)
     if signing_key is not None:
         sign_connection(conn, signing_key)
     if rec is not None:
         rec.attach(conn, "vehicle", url)
+    if lockstep:
+        LockStep(conn)
     try:
         vehicle = wait_vehicle(conn, wait_s)
     except RoverPlannerError:
@@ -61,14 +66,20 @@ def drive(mission: Mission, mission_path: Path, settings: PlannerSettings, known
     """Plan, upload, arm, AUTO and follow `mission` to its last goal, replanning on what the rover sees."""
     sitl = None if options.connect_url else SitlProcess(mission_path, options.speedup, signing_key=options.signing_key)
     url = options.connect_url or sitl.url  # type: ignore[union-attr]
+    stepped = options.lockstep if options.connect_url else options.speedup is None
     conn = None
     run = None
     try:
-        conn, vehicle = vehicle_link(url, options.gcs_sysid, options.wait_s, log.recorder, options.signing_key)
+        if sitl is not None:
+            sitl.wait_ready()
+        conn, vehicle = vehicle_link(url, options.gcs_sysid, options.wait_s, log.recorder, options.signing_key,
+                                     stepped)
         alive = (lambda: sitl.exited() is None) if sitl is not None else (lambda: True)
         run = MissionRun(conn, vehicle, mission, settings, known_grid(mission, known), timeout_s=options.timeout_s,
                          alive=alive, show=show, log=log)
         summary = run.run()
+        summary.clock = ("lock-step" if stepped else f"free-running {options.speedup:g}x" if sitl is not None
+                         else "the vehicle's")
     except KeyboardInterrupt:
         if run is not None:
             run.hold()

@@ -14,7 +14,9 @@ updates state and raises flags; acting on them (replan, recover) happens between
 messages in `act()`, never inside another transfer.
 
 It beats a ground station's HEARTBEAT at 1 Hz, also while an upload or a command
-waits (pymavlink's idle hooks). Three seconds without the vehicle's is reported as a
+waits (pymavlink's idle hooks). Every timeout counts the link's clock: the wall clock,
+or the vehicle's simulated time when the link is lock-stepped (mavlink/lockstep.py).
+Three seconds without the vehicle's is reported as a
 lost link, and the run waits for it (up to `link_timeout_s`); an upload cut short by
 the loss is not an error. When the vehicle is heard again, the mission it holds is
 verified (re-planned from where the rover is and re-uploaded if it is not the one
@@ -35,6 +37,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from rover_planner.common.errors import LinkError, LinkLostError, MissionTransferError, RoverPlannerError
+from rover_planner.mavlink.lockstep import link_clock, recv
 from rover_planner.mavlink.mission_protocol import TIMEOUT_S, MissionClient, mission_items
 from rover_planner.mavlink.param_client import read_params
 from rover_planner.mavlink.vehicle_commands import ROVER_MODES, Vehicle, arm, command, set_mode
@@ -76,6 +79,13 @@ class RunSummary:
     planning_ms: float = 0.0
     uploads: int = 0
     waypoints_reached: list[tuple[int, int]] = field(default_factory=list)
+    wall_s: float = 0.0  # how long the drive took on this machine
+    clock: str = "the vehicle's"  # what the vehicle's clock was: lock-step, free-running Nx, or its own
+
+    @property
+    def realtime_factor(self) -> float:
+        """Simulated (vehicle) seconds driven per wall second."""
+        return self.travel_s / self.wall_s if self.wall_s > 0 else 0.0
 
 
 @dataclass
@@ -92,6 +102,7 @@ class MissionRun:
                  alive: Callable[[], bool] = lambda: True, show: Callable[[str], None] | None = None,
                  log: RunLog | None = None) -> None:
         self.conn = conn
+        self.clock = link_clock(conn)  # what the link's timeouts count: wall or simulated seconds
         self.vehicle = vehicle
         self.mission = mission
         self.settings = settings
@@ -122,19 +133,19 @@ class MissionRun:
         self.started_s: float | None = None
         self.current = 0
         self.route: _Route | None = None
-        self.last_heartbeat = time.monotonic()
-        self.last_beat = 0.0  # when we last sent our own
-        self.position_seen = self.attitude_seen = 0.0  # wall times of the last position and attitude
-        self.clock_rate = 1.0  # vehicle seconds per wall second (a simulator may run faster)
-        self._clock_mark: tuple[float, float] | None = None  # (wall, vehicle) where the rate was last measured
-        self.replan_s: list[float] = []  # wall seconds of the last plans with their uploads
+        self.last_heartbeat = self.clock()
+        self.last_beat = -math.inf  # when we last sent our own
+        self.positions_heard = self.attitudes_heard = 0
+        self.clock_rate = 1.0  # vehicle seconds per clock second (a free-running simulator may run faster)
+        self._clock_mark: tuple[float, float] | None = None  # (clock, vehicle) where the rate was last measured
+        self.replan_s: list[float] = []  # clock seconds of the last plans with their uploads
         # Flags raised while observing, acted on by act():
         self.blocked = False  # the route crosses a newly seen obstacle
         self.collided = False
         self.recover_why: str | None = None  # "link back" or "vehicle rebooted"
         if conn is not None:
             conn.message_hooks.append(lambda _conn, msg: self._on_message(msg))
-            conn.idle_hooks.append(lambda _conn: self._keep_link(time.monotonic()))
+            conn.idle_hooks.append(lambda _conn: self._keep_link(self.clock()))
 
     # --- planning ----------------------------------------------------------------------
 
@@ -149,7 +160,7 @@ class MissionRun:
     def plan_and_upload(self) -> None:
         """Plan from the rover's cell and heading to the remaining goals; upload it as the mission."""
         self.log.grid(self.known, now=True)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), self.clock()
         start = self._here()
         grid = GridMap(self.known, self.res)
         replan = self.route is not None
@@ -178,7 +189,7 @@ class MissionRun:
                               self.vehicle.ardupilot)
         self.items = items  # what the vehicle should hold: if the upload is cut short, recovery sees it does not
         report = self.client.upload(items)
-        self.replan_s = [*self.replan_s[1 - UPLOADS_SEEN:], ms / 1000.0 + report.seconds]
+        self.replan_s = [*self.replan_s[1 - UPLOADS_SEEN:], self.clock() - c0]
         self.log.event("upload", "info", f"uploaded {report.items} items ({report.retries} retries) in "
                        f"{report.seconds:.2f} s", items=report.items, retries=report.retries, seconds=report.seconds,
                        bytes=report.bytes)
@@ -205,9 +216,9 @@ class MissionRun:
             raise
 
     @property
-    def pose_seen(self) -> float:
-        """The older of the last position's and the last attitude's wall times (0: not both heard yet)."""
-        return min(self.position_seen, self.attitude_seen)
+    def pose_heard(self) -> bool:
+        """Whether a position and an attitude have both been heard."""
+        return min(self.positions_heard, self.attitudes_heard) > 0
 
     @property
     def done(self) -> bool:
@@ -215,11 +226,13 @@ class MissionRun:
 
     def run(self) -> RunSummary:
         """Drive the mission to the last goal; raises NoRouteError, LinkLostError or MissionTransferError."""
+        wall0 = time.monotonic()
         self.start()
-        self.last_heartbeat = time.monotonic()
+        self.last_heartbeat = self.clock()
         if not self.follow(self.timeout_s):
             raise LinkLostError(f"the mission did not finish within {self.timeout_s:g} s")
         self.summary.travel_s = self.sim_time_s - (self.started_s or 0.0)
+        self.summary.wall_s = time.monotonic() - wall0
         self.summary.turns = route_metrics(np.array([self.mission.start, *self.summary.waypoints_reached]),
                                            self.res, 0.0, None).turns if self.summary.waypoints_reached else 0
         self.show(self._status() + "\n")
@@ -236,7 +249,7 @@ class MissionRun:
                 return False
             if not self.alive():
                 raise LinkLostError("the simulator exited")
-            if now - self.last_heartbeat > self.link_timeout_s:
+            if self.clock() - self.last_heartbeat > self.link_timeout_s:
                 raise LinkLostError(f"no heartbeat from vehicle {self.vehicle.sysid} for {self.link_timeout_s:g} s")
             self.conn.recv_match(blocking=True, timeout=0.1)  # what arrives is observed by the message hook
             self.act()
@@ -248,7 +261,7 @@ class MissionRun:
     def _on_message(self, msg: Any) -> None:
         if msg.get_type() != "BAD_DATA":
             self.observe(msg)
-        self._keep_link(time.monotonic())
+        self._keep_link(self.clock())
 
     def observe(self, msg: Any) -> None:
         """Take one message from the vehicle into account (others are ignored): state, flags and log
@@ -257,7 +270,7 @@ class MissionRun:
             return
         kind = msg.get_type()
         if kind == "HEARTBEAT":
-            self.last_heartbeat = time.monotonic()
+            self.last_heartbeat = self.clock()
             self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             self.mode = msg.custom_mode
             if self.link_lost:
@@ -269,8 +282,8 @@ class MissionRun:
             self.heading = math.degrees(msg.yaw) % 360.0
             self.yaw_rate = math.degrees(msg.yawspeed)
             self.heading_t = msg.time_boot_ms / 1000.0
-            self.attitude_seen = time.monotonic()
-        elif kind == "OBSTACLE_DISTANCE" and self.pose_seen > 0.0:  # placed only from a pose heard
+            self.attitudes_heard += 1
+        elif kind == "OBSTACLE_DISTANCE" and self.pose_heard:  # placed only from a pose heard
             self._obstacles(msg)
         elif kind == "MISSION_CURRENT":
             self.current = msg.seq
@@ -400,10 +413,10 @@ class MissionRun:
 
     def _fresh_position(self, timeout_s: float = 2.0) -> None:
         """Wait (briefly) for the vehicle's position and attitude as they are now, to plan from there."""
-        since = time.monotonic()
-        deadline = since + timeout_s
-        while self.pose_seen < since and time.monotonic() < deadline:
-            self.conn.recv_match(blocking=True, timeout=max(deadline - time.monotonic(), 0.0))
+        heard = (self.positions_heard, self.attitudes_heard)
+        deadline = self.clock() + timeout_s
+        while (self.positions_heard <= heard[0] or self.attitudes_heard <= heard[1]) and self.clock() < deadline:
+            recv(self.conn, ["GLOBAL_POSITION_INT", "ATTITUDE"], deadline - self.clock())
 
     def _position(self, msg: Any) -> None:
         e, n, _ = geo_to_enu(self.mission.origin, GeoPoint(msg.lat / 1e7, msg.lon / 1e7, self.mission.origin.alt))
@@ -414,7 +427,7 @@ class MissionRun:
         elif self.position is not None:
             self.summary.distance_m += math.hypot(e - self.position[0], n - self.position[1])
         self.position = (e, n)
-        self.position_seen = time.monotonic()
+        self.positions_heard += 1
         self.log.position(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0, e, n, self.heading or 0.0)
         self.velocity = (msg.vy / 100.0, msg.vx / 100.0)
         self.position_t = msg.time_boot_ms / 1000.0
@@ -426,8 +439,8 @@ class MissionRun:
             self.recover_why = "vehicle rebooted"
 
     def _measure_clock(self) -> None:
-        """The vehicle's clock rate against ours, over windows of two wall seconds or more."""
-        now = time.monotonic()
+        """The vehicle's clock rate against ours, over windows of two seconds or more (1 when lock-stepped)."""
+        now = self.clock()
         if self._clock_mark is None or self.sim_time_s < self._clock_mark[1]:  # first, or a reboot
             self._clock_mark = (now, self.sim_time_s)
         elif now - self._clock_mark[0] >= 2.0:

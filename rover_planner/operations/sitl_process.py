@@ -8,10 +8,12 @@ Example:
 from __future__ import annotations
 
 import os
+import select
 import signal
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from rover_planner.mavlink.signing import ENV_KEY
@@ -25,9 +27,10 @@ def free_udp_port() -> int:
 
 
 class SitlProcess:
-    """`rover-sitl --mission M --connect udpin:127.0.0.1:PORT --speedup N`, stopped by `stop()`."""
+    """`rover-sitl --mission M --connect udpin:127.0.0.1:PORT --speedup N` (`--lockstep` when `speedup`
+    is None), stopped by `stop()`."""
 
-    def __init__(self, mission: Path, speedup: float, extra: list[str] | None = None,
+    def __init__(self, mission: Path, speedup: float | None, extra: list[str] | None = None,
                  signing_key: bytes | None = None) -> None:
         self.port = free_udp_port()
         self.url = f"udpout:127.0.0.1:{self.port}"  # where we connect: the stub listens there
@@ -37,8 +40,19 @@ class SitlProcess:
             env[ENV_KEY] = signing_key.hex()
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "sitl_stub", "--mission", str(mission), "--connect",
-             f"udpin:127.0.0.1:{self.port}", "--speedup", f"{speedup:g}", *(extra or [])],
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+             f"udpin:127.0.0.1:{self.port}", *(["--lockstep"] if speedup is None else ["--speedup", f"{speedup:g}"]),
+             *(extra or [])],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+
+    def wait_ready(self, timeout_s: float = 15.0) -> None:
+        """Wait (at most `timeout_s`) until the simulator says it has bound its port, so that nothing we
+        send first is lost to a socket not yet open (or until it exits: `exited()` tells)."""
+        assert self.proc.stdout is not None
+        deadline = time.monotonic() + timeout_s
+        while self.proc.poll() is None and time.monotonic() < deadline:
+            if select.select([self.proc.stdout], [], [], min(0.1, max(deadline - time.monotonic(), 0)))[0]:
+                self.proc.stdout.readline()  # "rover-sitl: vehicle 1 on udpin:... (bound ...)"
+                return
 
     def exited(self) -> int | None:
         """The exit code if the simulator has stopped, else None."""

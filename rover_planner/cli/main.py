@@ -16,7 +16,7 @@ import argparse
 import math
 import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from rover_planner import __version__
 from rover_planner.cli.logs import cmd_import_tlog, cmd_replay
@@ -44,24 +44,23 @@ def _turn_cost(text: str) -> float | str:
     return value
 
 
-def _positive_mb(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value >= 1.0):
-        raise argparse.ArgumentTypeError(f"expected a size in MB of at least 1, not {text!r}")
-    return value
+def _bounded(lo: float, hi: float, expected: str) -> Callable[[str], float]:
+    """An argument type: a finite number from `lo` to `hi`, else one line saying what was `expected`."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and lo <= value <= hi):
+            raise argparse.ArgumentTypeError(f"expected {expected}, not {text!r}")
+        return value
+
+    return parse
 
 
-def _speedup(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not 0.1 <= value <= 1000.0:
-        raise argparse.ArgumentTypeError(f"expected a speed-up from 0.1 to 1000, not {text!r}")
-    return value
+_positive_mb = _bounded(1.0, math.inf, "a size in MB of at least 1")
+_speedup = _bounded(0.1, 1000.0, "a speed-up from 0.1 to 1000")
 
 
 def _algorithms(text: str) -> list[str]:

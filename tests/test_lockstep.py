@@ -14,7 +14,7 @@ from conftest import MISSIONS
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl_harness import in_thread
 
-from rover_planner.mavlink.lockstep import GRANT, LockStep, recv
+from rover_planner.mavlink.lockstep import GRANT, LockStep, link_clock, recv
 from rover_planner.mavlink.vehicle_commands import connect, wait_vehicle
 from rover_planner.mission.schema import load_mission
 from rover_planner.operations.sitl_process import free_udp_port
@@ -102,7 +102,7 @@ def test_a_free_running_vehicle_refuses_grants_and_waits_count_wall_time():
         deadline = time.monotonic() + 5
         while not lock.refused and time.monotonic() < deadline:
             conn.recv_match(blocking=True, timeout=0.1)
-        assert lock.refused and conn.clock is time.monotonic
+        assert lock.refused and abs(link_clock(conn)() - time.monotonic()) < 1.0
         conn.close()
 
 

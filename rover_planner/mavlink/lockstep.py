@@ -56,8 +56,9 @@ def grant_ack(tick: int, target_system: int, target_component: int) -> Any:
 class LockStep:
     """The ground station's side: grants `conn`'s vehicle simulated time whenever we wait for it.
 
-    `now()` is the vehicle's simulated time (seconds) as of the last answer; `link_clock(conn)` gives it
-    to every wait on `conn`, so that timeouts and retries count simulated seconds.
+    `now()` is the vehicle's simulated time (seconds) as of the last answer, or the wall clock once the
+    vehicle has refused a grant; `link_clock(conn)` gives it to every wait on `conn`, so that timeouts and
+    retries count simulated seconds.
     """
 
     def __init__(self, conn: Any, window_ticks: int = WINDOW_TICKS) -> None:
@@ -67,15 +68,20 @@ class LockStep:
         self.reached = 0  # the tick the vehicle said it stands at
         self.answered = True  # the last grant was answered (nothing granted yet counts as answered)
         self.target = 0  # the vehicle's sysid once heard (0: whoever listens)
-        self.windows = 0
         self.sent_at = 0.0  # wall time the last grant went out
         self.refused = False  # the vehicle answered a grant with a refusal: it runs free, in wall time
         conn.message_hooks.append(self._on_message)
         conn.idle_hooks.append(self._on_idle)
-        conn.clock = self.now
+        conn.lockstep = self
+
+    @property
+    def stepped(self) -> bool:
+        """Whether the vehicle lock-steps (it has not refused a grant)."""
+        return not self.refused
 
     def now(self) -> float:
-        return tick_s(self.reached)
+        # Read at every call, so a clock taken before a refusal (a MissionClient's) turns to wall time with it.
+        return time.monotonic() if self.refused else tick_s(self.reached)
 
     def _on_message(self, _conn: Any, msg: Any) -> None:
         if self.refused:
@@ -83,7 +89,6 @@ class LockStep:
         kind = msg.get_type()
         if kind == "COMMAND_ACK" and msg.command == GRANT and msg.result != mavlink.MAV_RESULT_ACCEPTED:
             self.refused = True  # not a lock-stepping vehicle: every wait counts wall time again
-            self.conn.clock = time.monotonic
         elif kind == "COMMAND_ACK" and msg.command == GRANT:
             tick = int(getattr(msg, "result_param2", 0))
             if tick < self.reached:  # the vehicle restarted: its ticks count from 0 again
@@ -99,7 +104,6 @@ class LockStep:
         if self.answered:
             self.granted = self.reached + self.window
             self.answered = False
-            self.windows += 1
         elif self.reached or time.monotonic() - self.sent_at < RESEND_S:
             return
         self.sent_at = time.monotonic()
@@ -112,30 +116,32 @@ STALL_S = 10.0  # wall seconds a lock-stepped vehicle may leave a grant unanswer
 def link_clock(conn: Any) -> Callable[[], float]:
     """The clock every wait on `conn` counts in: the vehicle's simulated time when lock-stepped,
     else the wall clock."""
-    return getattr(conn, "clock", time.monotonic)
+    lock = getattr(conn, "lockstep", None)
+    return lock.now if lock is not None else time.monotonic
 
 
-def recv(conn: Any, kinds: list[str], timeout_s: float) -> Any:
-    """The next message of `kinds` on `conn` within `timeout_s` seconds of its clock, or None.
+def recv(conn: Any, kinds: list[str], timeout_s: float, accept: Callable[[Any], bool] = lambda msg: True) -> Any:
+    """The next message of `kinds` that `accept` takes, on `conn` within `timeout_s` seconds of its clock,
+    or None.
 
     Lock-stepped, the deadline is checked after every window (the grant's answer ends the wait for
     it), so a timeout expires at the same simulated instant on any machine; a vehicle that stops
     answering grants for STALL_S wall seconds times the wait out too.
     """
+    lock = getattr(conn, "lockstep", None)
     clock = link_clock(conn)
-    stepped = clock is not time.monotonic
     deadline = clock() + timeout_s
-    watch = [*kinds, "COMMAND_ACK"] if stepped else kinds
     stall = time.monotonic() + STALL_S
     while True:
+        stepped = lock is not None and lock.stepped
         left = deadline - clock()
         if left <= 0 or (stepped and time.monotonic() > stall):
             return None
-        msg = conn.recv_match(type=watch, blocking=True, timeout=min(left, 0.5) if not stepped else 0.5)
+        msg = conn.recv_match(type=[*kinds, "COMMAND_ACK"] if stepped else kinds, blocking=True,
+                              timeout=0.5 if stepped else min(left, 0.5))
         if msg is None:
             continue
         if msg.get_type() == "COMMAND_ACK" and msg.command == GRANT:
             stall = time.monotonic() + STALL_S
-            continue
-        if msg.get_type() in kinds:
+        elif msg.get_type() in kinds and accept(msg):
             return msg

@@ -90,17 +90,11 @@ class MissionClient:
         self.target = (target_system, target_component)
         self.progress = progress or (lambda done, total: None)
 
-    def _recv(self, kinds: list[str], timeout: float) -> Any:
-        """The next message of `kinds` from the target vehicle within `timeout` seconds (of the link's
-        clock), or None."""
-        deadline = self.clock() + timeout
-        while True:
-            left = deadline - self.clock()
-            if left <= 0:
-                return None
-            msg = recv(self.conn, kinds, left)
-            if msg is not None and (msg.get_srcSystem(), msg.get_srcComponent()) == self.target:
-                return msg
+    def _recv(self, kinds: list[str], timeout: float, accept: Callable[[Any], bool] = lambda msg: True) -> Any:
+        """The next message of `kinds` from the target vehicle that `accept` takes, within `timeout` seconds
+        (of the link's clock), or None."""
+        return recv(self.conn, kinds, timeout,
+                    lambda m: (m.get_srcSystem(), m.get_srcComponent()) == self.target and accept(m))
 
     def _send_item(self, item: MissionItem, legacy: bool) -> int:
         ts, tc = self.target
@@ -189,11 +183,9 @@ class MissionClient:
         the mission back along it."""
         for _ in range(RETRIES + 1):
             self.conn.mav.mission_set_current_send(*self.target, seq)
-            deadline = self.clock() + TIMEOUT_S
-            while self.clock() < deadline:
-                msg = self._recv(["MISSION_CURRENT"], deadline - self.clock())
-                if msg is not None and (msg.seq == seq or (or_later and msg.seq > seq)):
-                    return
+            if self._recv(["MISSION_CURRENT"], TIMEOUT_S,
+                          lambda m: m.seq == seq or (or_later and m.seq > seq)) is not None:
+                return
         raise MissionTransferError(f"vehicle {self.target[0]} did not make item {seq} current")
 
     def download(self) -> list[MissionItem]:

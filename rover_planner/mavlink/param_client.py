@@ -27,8 +27,8 @@ def read_params(conn: Any, vehicle: Vehicle, names: list[str], timeout_s: float 
             conn.mav.param_request_read_send(vehicle.sysid, vehicle.compid, name.encode(), -1)
             deadline = clock() + timeout_s
             while name not in values and clock() < deadline:
-                msg = recv(conn, ["PARAM_VALUE"], deadline - clock())
-                if msg is not None and msg.get_srcSystem() == vehicle.sysid:
+                msg = recv(conn, ["PARAM_VALUE"], deadline - clock(), lambda m: m.get_srcSystem() == vehicle.sysid)
+                if msg is not None:
                     values.setdefault(msg.param_id, float(msg.param_value))
             if name in values:
                 break

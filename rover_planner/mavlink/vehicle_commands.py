@@ -110,26 +110,23 @@ def command(conn: Any, vehicle: Vehicle, cmd: int, *params: float, timeout_s: fl
     p = [*params, *([0.0] * (7 - len(params)))]
     name = mavlink.enums["MAV_CMD"][cmd].name if cmd in mavlink.enums["MAV_CMD"] else str(cmd)
     kinds = ["COMMAND_ACK", "HEARTBEAT"] if in_effect is not None else ["COMMAND_ACK"]
-    clock = link_clock(conn)
+
+    def answer(msg: Any) -> bool:  # our command's final ACK, or a HEARTBEAT showing it done
+        if msg.get_srcSystem() != vehicle.sysid:
+            return False
+        if msg.get_type() == "HEARTBEAT":
+            return in_effect is not None and in_effect(msg)
+        return msg.command == cmd and msg.result != mavlink.MAV_RESULT_IN_PROGRESS
+
     for confirmation in range(retries + 1):
         conn.mav.command_long_send(vehicle.sysid, vehicle.compid, cmd, confirmation, *p)
-        deadline = clock() + timeout_s
-        while clock() < deadline:
-            ack = recv(conn, kinds, deadline - clock())
-            if ack is None or ack.get_srcSystem() != vehicle.sysid:
-                continue
-            if ack.get_type() == "HEARTBEAT":
-                if in_effect is not None and in_effect(ack):
-                    return
-                continue
-            if ack.command != cmd:
-                continue
-            if ack.result == mavlink.MAV_RESULT_ACCEPTED:
-                return
-            if ack.result == mavlink.MAV_RESULT_IN_PROGRESS:
-                continue
-            result = mavlink.enums["MAV_RESULT"][ack.result].name
-            raise VehicleError(f"vehicle {vehicle.sysid} refused {name}: {result}")
+        ack = recv(conn, kinds, timeout_s, answer)
+        if ack is None:
+            continue
+        if ack.get_type() == "HEARTBEAT" or ack.result == mavlink.MAV_RESULT_ACCEPTED:
+            return
+        result = mavlink.enums["MAV_RESULT"][ack.result].name
+        raise VehicleError(f"vehicle {vehicle.sysid} refused {name}: {result}")
     raise VehicleError(f"vehicle {vehicle.sysid} did not acknowledge {name}")
 
 

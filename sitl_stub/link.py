@@ -129,8 +129,7 @@ class Link:
 
     def send(self, msg: Any, peer: Peer | None = None) -> None:
         """Send to one peer, or to all when `peer` is None."""
-        data = msg.pack(self.mav)
-        self.mav.seq = (self.mav.seq + 1) % 256
+        data = self._pack(msg)
         for p in [peer] if peer is not None else self.targets():
             self._impaired("out", data, p, self.outbox, msg)
         self.flush()
@@ -174,10 +173,13 @@ class Link:
 
     def send_control(self, msg: Any, peer: Peer) -> None:
         """Send a lock-step answer: the simulation's clock, not the radio, so no impairment applies."""
+        self.order += 1
+        self._send(_Delayed(0.0, self.order, self._pack(msg), peer, msg))
+
+    def _pack(self, msg: Any) -> bytes:
         data = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
-        self.order += 1
-        self._send(_Delayed(0.0, self.order, data, peer, msg))
+        return data
 
     def _send(self, item: _Delayed) -> None:
         try:

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.mavlink.lockstep import grant_ack, is_grant
+from rover_planner.mavlink.lockstep import LOOP_HZ, grant_ack, is_grant
 from rover_planner.mission.geo import GeoPoint, enu_to_geo, geo_to_enu
 from rover_planner.mission.schema import Mission
 from sitl_stub.command_server import ACCEPTED, DENIED, FAILED, CommandServer
@@ -36,7 +36,7 @@ from sitl_stub.world import World
 
 MANUAL, HOLD, AUTO, RTL, GUIDED = 0, 4, 10, 11, 15
 MODES = {MANUAL: "MANUAL", HOLD: "HOLD", AUTO: "AUTO", RTL: "RTL", GUIDED: "GUIDED"}
-RATE_HZ = 50
+RATE_HZ = LOOP_HZ  # ArduPilot Rover's loop; lock-step grants count in its ticks
 LIDAR_SECTORS = 72  # 5 degrees each, as OBSTACLE_DISTANCE carries them
 # One ray along each sector's centre line: the distance then belongs to the sector's own angle,
 # so a planner that places the hit at that angle puts it in the right cell (a sector minimum
@@ -190,12 +190,9 @@ class Simulator:
                 self.step(dt)
                 self.tick += 1
                 ran += 1
-                for m, a in self.link.due():  # what a latency held back comes in at its tick
-                    if is_grant(m):
-                        backlog.append((m, a))
-                    else:
-                        self.dispatch(m, a)
-                        handled = True
+                for m, a in self.link.due():  # what a latency held back comes in at its tick (grants never wait)
+                    self.dispatch(m, a)
+                    handled = True
             self.link.flush()
             self.link.send_control(grant_ack(self.tick, msg.get_srcSystem(), msg.get_srcComponent()), address)
 

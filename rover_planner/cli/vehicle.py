@@ -125,8 +125,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     rec = _open_recorder(args, "run")
     log = RunLog(rec, mission)
     log.session("run", args.argv)
-    options = DriveOptions(args.connect, args.speedup, args.lockstep, args.gcs_sysid, args.wait, args.timeout,
-                           _signing_key(args))
+    options = DriveOptions(connect_url=args.connect, speedup=args.speedup, lockstep=args.lockstep,
+                           gcs_sysid=args.gcs_sysid, wait_s=args.wait, timeout_s=args.timeout,
+                           signing_key=_signing_key(args))
     try:
         s = drive(mission, Path(args.mission), settings, args.known, log, options)
     except KeyboardInterrupt:

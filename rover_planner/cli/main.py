@@ -156,6 +156,10 @@ def _link_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gcs-sysid", type=int, default=255, choices=range(1, 256), metavar="1-255",
                    help="our MAVLink system id as a ground station (default 255)")
     p.add_argument("--wait", type=float, default=10.0, help="seconds to wait for the vehicle's heartbeat")
+    p.add_argument("--ready-timeout", type=float, default=60.0, metavar="S",
+                   help="seconds to wait for the vehicle to finish booting and find its position (default 60)")
+    p.add_argument("--arm-timeout", type=float, default=60.0, metavar="S",
+                   help="seconds to keep retrying arming while its checks say sensors are settling (default 60)")
     log = p.add_mutually_exclusive_group()
     log.add_argument("--log", metavar="FILE.mcap",
                      help="record the links and the planner's topics to this MCAP file "

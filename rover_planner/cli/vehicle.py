@@ -19,6 +19,7 @@ from rover_planner.mission.schema import Mission, load_mission
 
 if TYPE_CHECKING:
     from rover_planner.mission.geo import GeoPoint
+    from rover_planner.operations.mission_runner import RunSummary
     from rover_planner.telemetry.recorder import Recorder
 
 
@@ -74,7 +75,8 @@ def _close_recorder(rec: Recorder | None) -> None:
 
 def cmd_upload(args: argparse.Namespace) -> int:
     from rover_planner.mavlink.mission_protocol import MissionClient, mission_items
-    from rover_planner.mavlink.vehicle_commands import arm, mission_start
+    from rover_planner.mavlink.vehicle_commands import mission_start
+    from rover_planner.mavlink.vehicle_status import arm_when_ready, wait_ready
     from rover_planner.operations.drive import vehicle_link
     from rover_planner.telemetry.run_log import RunLog
 
@@ -89,9 +91,10 @@ def cmd_upload(args: argparse.Namespace) -> int:
     try:
         conn, vehicle = vehicle_link(args.connect, args.gcs_sysid, args.wait, rec, _signing_key(args))
         try:
+            wait_ready(conn, vehicle, args.ready_timeout, show=print)
             items = mission_items(home, route, vehicle.ardupilot)
             client = MissionClient(conn, vehicle.sysid, vehicle.compid, progress=_transfer_progress)
-            report = client.upload(items)
+            report = client.upload(items, patience_s=args.ready_timeout)
             client.verify(items)
             text = (f"{what}; uploaded {report.items} items ({report.bytes} bytes, {report.retries} retries) to "
                     f"vehicle {vehicle.sysid} in {report.seconds:.2f} s, verified")
@@ -100,9 +103,10 @@ def cmd_upload(args: argparse.Namespace) -> int:
                           seconds=report.seconds, bytes=report.bytes)
             print(text)
             if args.start:
-                arm(conn, vehicle)
+                client.set_current(1)  # ArduPilot would resume the new mission at its old current item
+                arm_when_ready(conn, vehicle, args.arm_timeout, show=print)
                 mission_start(conn, vehicle)
-                print("armed, mission started (AUTO)")
+                print("armed, mission started from item 1 (AUTO)")
         finally:
             conn.close()
     finally:
@@ -127,18 +131,25 @@ def cmd_run(args: argparse.Namespace) -> int:
     log.session("run", args.argv)
     options = DriveOptions(connect_url=args.connect, speedup=args.speedup, lockstep=args.lockstep,
                            gcs_sysid=args.gcs_sysid, wait_s=args.wait, timeout_s=args.timeout,
+                           ready_timeout_s=args.ready_timeout, arm_timeout_s=args.arm_timeout,
                            signing_key=_signing_key(args))
     try:
         s = drive(mission, Path(args.mission), settings, args.known, log, options)
     except KeyboardInterrupt:
-        print("\nrover-planner: interrupted; the rover is told to HOLD", file=sys.stderr)
+        print("\nrover-planner: interrupted", file=sys.stderr)
         return 130
     finally:
         _close_recorder(rec)
     print(f"goal reached: {s.travel_s:.1f} s travel (simulated), {s.distance_m:.1f} m, {s.turns} turns, "
-          f"{s.replans} replans, {s.collisions} collisions, planning {s.planning_ms:.0f} ms, {s.uploads} uploads; "
+          f"{s.replans} replans, {s.collisions} collisions, {_violations(s)}, planning {s.planning_ms:.0f} ms, "
+          f"{s.uploads} uploads; "
           f"{s.clock} clock, {s.realtime_factor:.0f}x real time")
     return 0
+
+
+def _violations(s: RunSummary) -> str:
+    least = f" (closest {s.min_clearance_m:.2f} m)" if s.min_clearance_m is not None else ""
+    return f"{s.clearance_violations} clearance violations{least}"
 
 
 def cmd_serve(args: argparse.Namespace) -> int:

@@ -79,7 +79,12 @@ class VehicleError(LinkError):
 
 
 class MissionTransferError(LinkError):
-    """The vehicle refused a mission transfer (a named NAK), or went silent during it."""
+    """The vehicle refused a mission transfer (a named NAK, `result` its MAV_MISSION_RESULT), or went silent
+    during it (`result` None)."""
+
+    def __init__(self, text: str, result: int | None = None) -> None:
+        super().__init__(text)
+        self.result = result
 
 
 class LinkLostError(LinkError):

@@ -145,3 +145,9 @@ def recv(conn: Any, kinds: list[str], timeout_s: float, accept: Callable[[Any], 
             stall = time.monotonic() + STALL_S
         elif msg.get_type() in kinds and accept(msg):
             return msg
+
+
+def pause(conn: Any, seconds: float) -> None:
+    """Let `seconds` of the link's clock pass (the vehicle's time when lock-stepped), every message that
+    arrives meanwhile observed by the connection's hooks."""
+    recv(conn, [], seconds)

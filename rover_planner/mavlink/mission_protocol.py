@@ -22,8 +22,9 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.common.errors import MissionTransferError
-from rover_planner.mavlink.lockstep import link_clock, recv
+from rover_planner.common.errors import MissionTransferError, VehicleError
+from rover_planner.mavlink.lockstep import link_clock, pause, recv
+from rover_planner.mavlink.vehicle_commands import CommandRefused, Vehicle, command
 from rover_planner.mission.geo import GeoPoint
 
 TIMEOUT_S = 1.5
@@ -31,6 +32,8 @@ RETRIES = 5  # for MISSION_COUNT and the final ACK, as the protocol recommends
 # Once items flow, the vehicle drives the re-requests (ours gives up after 15 s, ArduPilot
 # after a few seconds more): wait as long as it might still be trying.
 ITEM_PATIENCE = 12
+# What a vehicle that is still starting answers an upload with: asked again while patience lasts.
+NOT_READY = (mavlink.MAV_MISSION_NO_SPACE, mavlink.MAV_MISSION_DENIED)
 
 
 
@@ -84,11 +87,22 @@ class MissionClient:
     """Mission transfers with one vehicle over a pymavlink connection."""
 
     def __init__(self, conn: Any, target_system: int, target_component: int = 1,
-                 progress: Callable[[int, int], None] | None = None) -> None:
+                 progress: Callable[[int, int], None] | None = None, mission_int: bool | None = None) -> None:
         self.conn = conn
         self.clock = link_clock(conn)
         self.target = (target_system, target_component)
         self.progress = progress or (lambda done, total: None)
+        self._mission_int = mission_int
+
+    @property
+    def mission_int(self) -> bool:
+        """Whether items go as MISSION_ITEM_INT even when the vehicle asks with the legacy MISSION_REQUEST (as
+        ArduPilot does): yes if its AUTOPILOT_VERSION has MISSION_INT, as the protocol asks, so that positions
+        stay exact to 1e-7 degrees (a float MISSION_ITEM loses up to a metre)."""
+        if self._mission_int is not None:
+            return self._mission_int
+        watch = getattr(self.conn, "status_watch", None)
+        return watch is None or watch.of(self.target[0]).mission_int
 
     def _recv(self, kinds: list[str], timeout: float, accept: Callable[[Any], bool] = lambda msg: True) -> Any:
         """The next message of `kinds` from the target vehicle that `accept` takes, within `timeout` seconds
@@ -109,9 +123,21 @@ class MissionClient:
         self.conn.mav.send(msg)
         return len(msg.get_msgbuf())
 
-    def upload(self, items: list[MissionItem]) -> TransferReport:
+    def upload(self, items: list[MissionItem], patience_s: float = 0.0) -> TransferReport:
         """Upload `items`; raises MissionTransferError on a NAK or when the vehicle goes silent
-        (5 timeouts of 1.5 s in a row). The vehicle keeps its old mission in either case."""
+        (5 timeouts of 1.5 s in a row). The vehicle keeps its old mission in either case.
+        `patience_s`: a vehicle that is not ready yet (ArduPilot answers NO_SPACE while its mission storage
+        starts, DENIED while it is busy) is asked again every second for that long."""
+        give_up = self.clock() + patience_s
+        while True:
+            try:
+                return self._upload(items)
+            except MissionTransferError as e:
+                if e.result not in NOT_READY or self.clock() + 1.0 > give_up:
+                    raise
+            pause(self.conn, 1.0)
+
+    def _upload(self, items: list[MissionItem]) -> TransferReport:
         t0 = self.clock()
         vehicle = self.target[0]
         retries = silent = 0
@@ -138,11 +164,11 @@ class MissionClient:
                 if msg.type == mavlink.MAV_MISSION_ACCEPTED:
                     continue  # a stale ACK of an earlier transfer
                 raise MissionTransferError(f"vehicle {vehicle} rejected the mission at item {max(highest, 0)} of "
-                                           f"{len(items)}: {result_name(msg.type)}")
+                                           f"{len(items)}: {result_name(msg.type)}", msg.type)
             if not 0 <= msg.seq < len(items):
                 continue
             silent = 0
-            last, legacy = items[msg.seq], msg.get_type() == "MISSION_REQUEST"
+            last, legacy = items[msg.seq], msg.get_type() == "MISSION_REQUEST" and not self.mission_int
             sent += self._send_item(last, legacy)
             if msg.seq > highest:
                 highest = msg.seq
@@ -178,9 +204,20 @@ class MissionClient:
         raise MissionTransferError(f"vehicle {self.target[0]} did not acknowledge MISSION_CLEAR_ALL")
 
     def set_current(self, seq: int, or_later: bool = False) -> None:
-        """Make item `seq` the one the vehicle executes (MISSION_SET_CURRENT until MISSION_CURRENT shows it).
-        `or_later`: a later item counts too, so that a resend never drags a rover that is already driving
-        the mission back along it."""
+        """Make item `seq` the one the vehicle executes: MAV_CMD_DO_SET_MISSION_CURRENT, acknowledged (ArduPilot
+        4.3+, the stub); a vehicle without it gets MISSION_SET_CURRENT until its MISSION_CURRENT shows the item.
+        Needed before every start: ArduPilot keeps its current item across uploads, so a new mission would
+        resume where the last one stood. `or_later` (MISSION_SET_CURRENT only): a later item counts too, so
+        that a resend never drags a rover that is already driving the mission back along it."""
+        vehicle = Vehicle(self.target[0], self.target[1], 0, 0)
+        try:
+            command(self.conn, vehicle, mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, seq, 0)
+            return
+        except CommandRefused as e:
+            if e.result != mavlink.MAV_RESULT_UNSUPPORTED:
+                raise MissionTransferError(f"vehicle {self.target[0]} did not make item {seq} current: {e}") from None
+        except VehicleError:
+            pass  # no answer at all: an autopilot that ignores the command
         for _ in range(RETRIES + 1):
             self.conn.mav.mission_set_current_send(*self.target, seq)
             if self._recv(["MISSION_CURRENT"], TIMEOUT_S,

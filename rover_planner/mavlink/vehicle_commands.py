@@ -118,6 +118,7 @@ def command(conn: Any, vehicle: Vehicle, cmd: int, *params: float, timeout_s: fl
             return in_effect is not None and in_effect(msg)
         return msg.command == cmd and msg.result != mavlink.MAV_RESULT_IN_PROGRESS
 
+    t0 = link_clock(conn)()
     for confirmation in range(retries + 1):
         conn.mav.command_long_send(vehicle.sysid, vehicle.compid, cmd, confirmation, *p)
         ack = recv(conn, kinds, timeout_s, answer)
@@ -126,8 +127,25 @@ def command(conn: Any, vehicle: Vehicle, cmd: int, *params: float, timeout_s: fl
         if ack.get_type() == "HEARTBEAT" or ack.result == mavlink.MAV_RESULT_ACCEPTED:
             return
         result = mavlink.enums["MAV_RESULT"][ack.result].name
-        raise VehicleError(f"vehicle {vehicle.sysid} refused {name}: {result}")
+        raise CommandRefused(f"vehicle {vehicle.sysid} refused {name}: {result}{_said(conn, vehicle, t0)}",
+                             ack.result)
     raise VehicleError(f"vehicle {vehicle.sysid} did not acknowledge {name}")
+
+
+class CommandRefused(VehicleError):
+    """The vehicle answered a command with a result other than ACCEPTED (`result`, a MAV_RESULT)."""
+
+    def __init__(self, text: str, result: int) -> None:
+        super().__init__(text)
+        self.result = result
+
+
+def _said(conn: Any, vehicle: Vehicle, since: float) -> str:
+    """What the vehicle said (STATUSTEXT) while it was asked, as ArduPilot explains a refusal, e.g.
+    " (the vehicle says: Flight mode change failed)"; empty if nothing (or no StatusWatch on `conn`)."""
+    watch = getattr(conn, "status_watch", None)
+    texts = list(dict.fromkeys(watch.of(vehicle.sysid).said_since(since))) if watch is not None else []
+    return f" (the vehicle says: {'; '.join(texts)})" if texts else ""
 
 
 def request_message(conn: Any, vehicle: Vehicle, msg_id: int) -> None:
@@ -141,7 +159,8 @@ def arm(conn: Any, vehicle: Vehicle, armed: bool = True) -> None:
 
 
 def mission_start(conn: Any, vehicle: Vehicle) -> None:
-    """MAV_CMD_MISSION_START from the first item (the vehicle switches to AUTO)."""
+    """MAV_CMD_MISSION_START: the vehicle switches to AUTO. ArduPilot then resumes at its current item (as
+    for AUTO; it keeps it across uploads): make item 1 current first to start from the beginning."""
     command(conn, vehicle, mavlink.MAV_CMD_MISSION_START, 0, 0)
 
 

@@ -19,6 +19,7 @@ from rover_planner.common.errors import LinkLostError, RoverPlannerError
 from rover_planner.mavlink.lockstep import LockStep
 from rover_planner.mavlink.signing import sign_connection
 from rover_planner.mavlink.vehicle_commands import connect, request_message, wait_vehicle
+from rover_planner.mavlink.vehicle_status import status_watch
 from rover_planner.mission.schema import Mission
 from rover_planner.operations.mission_runner import MissionRun, RunSummary, known_grid
 from rover_planner.operations.sitl_process import SitlProcess
@@ -37,6 +38,8 @@ class DriveOptions:
     gcs_sysid: int = 255
     wait_s: float = 10.0
     timeout_s: float = 600.0
+    ready_timeout_s: float = 60.0  # for the vehicle to boot and find its position
+    arm_timeout_s: float = 60.0  # for its arming checks to pass
     signing_key: bytes | None = None  # sign the link (and the simulator started, with the same key)
 
 
@@ -52,6 +55,7 @@ def vehicle_link(url: str, gcs_sysid: int, wait_s: float, rec: Recorder | None,
         rec.attach(conn, "vehicle", url)
     if lockstep:
         LockStep(conn)
+    status_watch(conn)  # before the first HEARTBEAT: what the vehicle says of itself, from its first word
     try:
         vehicle = wait_vehicle(conn, wait_s)
     except RoverPlannerError:
@@ -76,7 +80,8 @@ def drive(mission: Mission, mission_path: Path, settings: PlannerSettings, known
                                      stepped)
         alive = (lambda: sitl.exited() is None) if sitl is not None else (lambda: True)
         run = MissionRun(conn, vehicle, mission, settings, known_grid(mission, known), timeout_s=options.timeout_s,
-                         alive=alive, show=show, log=log)
+                         alive=alive, show=show, log=log, ready_timeout_s=options.ready_timeout_s,
+                         arm_timeout_s=options.arm_timeout_s)
         summary = run.run()
         summary.clock = ("lock-step" if stepped else f"free-running {options.speedup:g}x" if sitl is not None
                          else "the vehicle's")

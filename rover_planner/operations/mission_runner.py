@@ -41,9 +41,11 @@ from rover_planner.mavlink.lockstep import link_clock, recv
 from rover_planner.mavlink.mission_protocol import TIMEOUT_S, MissionClient, mission_items
 from rover_planner.mavlink.param_client import read_params
 from rover_planner.mavlink.vehicle_commands import ROVER_MODES, Vehicle, arm, command, set_mode
+from rover_planner.mavlink.vehicle_status import arm_when_ready, status_watch, wait_ready
 from rover_planner.mission.geo import GeoPoint, cells_to_geo, geo_to_enu
 from rover_planner.mission.plan import home_point
 from rover_planner.mission.schema import Mission
+from rover_planner.planning.clearance import clearance
 from rover_planner.planning.grid import GridMap, inflate
 from rover_planner.planning.obstacle_map import cells_hit, obstacle_points, off_known
 from rover_planner.planning.planner import plan_route
@@ -65,6 +67,19 @@ UPLOADS_SEEN = 5
 LOSSY = 0.005  # a link losing more than this share of the vehicle's frames (pymavlink's sequence count)
 STOP_RESEND_S = 0.1
 STOP_RETRIES = 20
+HOLD_RESEND_S = 0.2  # a HOLD on Ctrl-C or an error: resent this often until acknowledged ...
+HOLD_RETRIES = 10  # ... for at most about 2 s
+# A rover in AUTO with goals left that has neither moved STALL_MOVE_M nor turned STALL_TURN_DEG for STALL_S
+# (its own time) is pushing against something nobody reported (a real autopilot never reports contact).
+STALL_S = 3.0
+STALL_MOVE_M = 0.05
+STALL_TURN_DEG = 2.0
+ENDED_EARLY_LIMIT = 3  # missions the vehicle ends with goals left, in a row, before the run gives up
+# ArduPilot's output functions (SERVOn_FUNCTION): what says how the frame steers.
+SKID_FUNCTIONS = {73, 74}  # ThrottleLeft, ThrottleRight
+STEERING_FUNCTION = 26  # GroundSteering
+VEHICLE_PARAMS = ["WP_RADIUS", "WP_PIVOT_ANGLE", "WP_SPEED", "CRUISE_SPEED", "TURN_RADIUS",
+                  *(f"SERVO{n}_FUNCTION" for n in range(1, 17))]
 
 
 @dataclass
@@ -79,6 +94,8 @@ class RunSummary:
     planning_ms: float = 0.0
     uploads: int = 0
     waypoints_reached: list[tuple[int, int]] = field(default_factory=list)
+    clearance_violations: int = 0  # spells of the rover's centre within its radius of a known blocked cell
+    min_clearance_m: float | None = None  # the least seen, when it came within its radius (or a cell) of one
     wall_s: float = 0.0  # how long the drive took on this machine
     clock: str = "the vehicle's"  # what the vehicle's clock was: lock-step, free-running Nx, or its own
 
@@ -100,7 +117,7 @@ class MissionRun:
     def __init__(self, conn: Any, vehicle: Vehicle, mission: Mission, settings: PlannerSettings, known: np.ndarray,
                  *, link_timeout_s: float = 60.0, timeout_s: float = 600.0,
                  alive: Callable[[], bool] = lambda: True, show: Callable[[str], None] | None = None,
-                 log: RunLog | None = None) -> None:
+                 log: RunLog | None = None, ready_timeout_s: float = 60.0, arm_timeout_s: float = 60.0) -> None:
         self.conn = conn
         self.clock = link_clock(conn)  # what the link's timeouts count: wall or simulated seconds
         self.vehicle = vehicle
@@ -116,6 +133,8 @@ class MissionRun:
         self.mode: int | None = None  # the vehicle's custom mode, as its HEARTBEAT says
         self.boot_offset_s = 0.0  # vehicle time before its last reboot, so that travel time adds up
         self.timeout_s = timeout_s
+        self.ready_timeout_s = ready_timeout_s  # for the vehicle to boot and find its position
+        self.arm_timeout_s = arm_timeout_s  # for its arming checks to pass
         self.alive = alive
         self.show = show or _progress_line
         self.log = log or RunLog(None, mission)
@@ -142,8 +161,13 @@ class MissionRun:
         # Flags raised while observing, acted on by act():
         self.blocked = False  # the route crosses a newly seen obstacle
         self.collided = False
+        self.ended = False  # the vehicle said its mission is complete, and goals are left
+        self.ended_early = 0  # missions the vehicle ended with goals left, in a row
         self.recover_why: str | None = None  # "link back" or "vehicle rebooted"
+        self.spell: list[Any] | None = None  # the clearance violation going on: [start s, least m, inside]
+        self.still: tuple[float, float, float, float] | None = None  # (t, east, north, heading) last moved
         if conn is not None:
+            status_watch(conn)
             conn.message_hooks.append(lambda _conn, msg: self._on_message(msg))
             conn.idle_hooks.append(lambda _conn: self._keep_link(self.clock()))
 
@@ -180,15 +204,14 @@ class MissionRun:
                        expanded=plan.expanded, length_m=metrics.length_m, turns=metrics.turns,
                        waypoints=len(marks) - 1, start=list(start), **drive.figures())
         if drive.faults:
-            self.log.event("route_not_clear", "warning", f"{kind} from {start}: {drive.warning()}",
-                           **drive.figures())
+            self._notice("route_not_clear", f"{kind} from {start}: {drive.warning()}", **drive.figures())
         self.route = _Route(cells, marks)
         self.log.route(cells, cells[marks])
         points = cells_to_geo(self.mission.origin, cells[marks[1:]], self.res)
         items = mission_items(home_point(self.mission), [GeoPoint(p.lat, p.lon, 0.0) for p in points],
                               self.vehicle.ardupilot)
         self.items = items  # what the vehicle should hold: if the upload is cut short, recovery sees it does not
-        report = self.client.upload(items)
+        report = self.client.upload(items, patience_s=0.0 if replan else self.ready_timeout_s)
         self.replan_s = [*self.replan_s[1 - UPLOADS_SEEN:], self.clock() - c0]
         self.log.event("upload", "info", f"uploaded {report.items} items ({report.retries} retries) in "
                        f"{report.seconds:.2f} s", items=report.items, retries=report.retries, seconds=report.seconds,
@@ -199,10 +222,13 @@ class MissionRun:
     # --- following ---------------------------------------------------------------------
 
     def start(self) -> None:
-        """Ask for telemetry at the lidar's rate, plan, upload, arm and switch to AUTO."""
+        """Wait until the vehicle has booted and knows where it is, ask for telemetry at the lidar's rate,
+        plan, upload, start the mission from its first item, arm (waiting out its arming checks) and AUTO."""
+        wait_ready(self.conn, self.vehicle, self.ready_timeout_s, show=lambda text: self.show(text + "\n"))
         self.prepare()
         self.plan_and_upload()
-        arm(self.conn, self.vehicle)
+        self.client.set_current(1)
+        arm_when_ready(self.conn, self.vehicle, self.arm_timeout_s, show=lambda text: self.show(text + "\n"))
         set_mode(self.conn, self.vehicle, "AUTO")
 
     def go_to(self, goals: list[tuple[int, int]]) -> None:
@@ -290,8 +316,9 @@ class MissionRun:
             self._passed(msg)
         elif kind == "MISSION_ITEM_REACHED":
             self._reached(msg.seq)
-        elif kind == "STATUSTEXT" and msg.text.startswith("Mission complete"):
-            self.mode = ROVER_MODES["HOLD"]  # as ArduPilot Rover does at the end of a mission
+        elif kind == "STATUSTEXT" and msg.text.lower().startswith("mission complete"):
+            self.mode = ROVER_MODES["HOLD"]  # ArduPilot Rover's "Mission Complete": it holds (MIS_DONE_BEHAVE 0)
+            self.ended = not self.done
         elif kind == "STATUSTEXT" and msg.text.startswith("collision at") and not self.done:
             self.summary.collisions += 1
             self.log.event("collision", "error", msg.text)
@@ -313,6 +340,10 @@ class MissionRun:
                 why, self.recover_why = self.recover_why, None
                 self.blocked = self.collided = False  # recovery plans afresh if the mission must change
                 self._recover(why)
+            elif self.ended:
+                self.ended = False
+                if self.mode == ROVER_MODES["HOLD"]:  # not a report from before our last start
+                    self._ended_early()
             elif self.collided or self.blocked:
                 resume = self.collided
                 if self.blocked and self._blocked_ahead_m() < self._stop_horizon_m():
@@ -327,6 +358,17 @@ class MissionRun:
                 raise
             self.log.event("transfer_cut", "warning", "a transfer cut short by the lost link: retried when it is back")
             self.recover_why = self.recover_why or "link back"
+
+    def _ended_early(self) -> None:
+        """The vehicle finished its mission short of a goal (its WP_RADIUS passed over it, or it resumed an old
+        item): plan the rest from where it stands, a few times at most."""
+        self.ended_early += 1
+        if self.ended_early > ENDED_EARLY_LIMIT:
+            raise MissionTransferError(f"vehicle {self.vehicle.sysid} ended {ENDED_EARLY_LIMIT + 1} missions in a row "
+                                       f"short of goal {self.goals[0]}")
+        self._notice("mission_ended", f"vehicle {self.vehicle.sysid} ended its mission with {len(self.goals)} "
+                     f"goal(s) left (next {self.goals[0]}): replanning from where it is")
+        self._replan(True)
 
     def _bumped(self) -> None:
         """A collision is an obstacle report too: what the rover ran into lies just ahead of its footprint,
@@ -374,19 +416,43 @@ class MissionRun:
         self.read_vehicle_params()
 
     def read_vehicle_params(self) -> None:
-        """Plan for the vehicle as it is set up: its WP_RADIUS and WP_PIVOT_ANGLE decide which legs it
-        passes over and which corners it cuts (driven_route.py), whatever the mission file says."""
-        got = read_params(self.conn, self.vehicle, ["WP_RADIUS", "WP_PIVOT_ANGLE"])
+        """Plan for the vehicle as it is set up, and say so: its WP_RADIUS and WP_PIVOT_ANGLE decide which legs
+        it passes over and which corners it cuts (driven_route.py), its WP_SPEED (CRUISE_SPEED when 0) how fast
+        it goes, whatever the mission file says; its SERVOn_FUNCTIONs whether it can pivot at all."""
+        got = read_params(self.conn, self.vehicle, VEHICLE_PARAMS)
         v = self.mission.vehicle
-        said = {"WP_RADIUS": v.acceptance_radius_m(self.res), "WP_PIVOT_ANGLE": v.pivot_angle_deg}
-        differ = {k: x for k, x in got.items() if abs(x - said[k]) > 1e-4 * max(abs(said[k]), 1.0)}
-        if not differ:
-            return
-        self.mission = replace(self.mission, vehicle=replace(
-            v, wp_radius_m=differ.get("WP_RADIUS", v.wp_radius_m),
-            pivot_angle_deg=differ.get("WP_PIVOT_ANGLE", v.pivot_angle_deg)))
-        text = ", ".join(f"{k} {x:g} (the mission says {said[k]:g})" for k, x in differ.items())
-        self.log.event("vehicle_params", "warning", f"the vehicle's {text}: planning for the vehicle's", **differ)
+        speed = got.get("WP_SPEED") or got.get("CRUISE_SPEED")
+        said = {"WP_RADIUS": v.acceptance_radius_m(self.res), "WP_PIVOT_ANGLE": v.pivot_angle_deg,
+                "WP_SPEED": v.speed_m_s}
+        heard = {"WP_RADIUS": got.get("WP_RADIUS"), "WP_PIVOT_ANGLE": got.get("WP_PIVOT_ANGLE"), "WP_SPEED": speed}
+        heard = {k: x for k, x in heard.items() if x is not None}
+        differ = {k: x for k, x in heard.items() if abs(x - said[k]) > 1e-4 * max(abs(said[k]), 1.0)}
+        if differ:
+            self.mission = replace(self.mission, vehicle=replace(
+                v, wp_radius_m=differ.get("WP_RADIUS", v.wp_radius_m),
+                pivot_angle_deg=differ.get("WP_PIVOT_ANGLE", v.pivot_angle_deg),
+                speed_m_s=differ.get("WP_SPEED", v.speed_m_s)))
+        functions = {int(x) for k, x in got.items() if k.startswith("SERVO")}
+        frame = ("skid-steer" if functions >= SKID_FUNCTIONS else
+                 "Ackermann (car) steering" if STEERING_FUNCTION in functions else None)
+        units = {"WP_RADIUS": " m", "WP_PIVOT_ANGLE": " deg", "WP_SPEED": " m/s"}
+        figures = ", ".join(f"{k} {x:g}{units[k]}" for k, x in heard.items())
+        mission_says = ", ".join(f"{k} {said[k]:g}" for k in differ)
+        if heard or frame:
+            self._notice("vehicle_params", f"vehicle {self.vehicle.sysid}: {frame or 'frame unknown'}"
+                         f"{', ' + figures if figures else ''}; planning for these"
+                         f"{f' (the mission says {mission_says})' if differ else ''}",
+                         "warning" if differ else "info", frame=frame or "", **heard)
+        if frame is not None and frame != "skid-steer":
+            turn = f", TURN_RADIUS {got['TURN_RADIUS']:g} m" if "TURN_RADIUS" in got else ""
+            self._notice("vehicle_frame", f"vehicle {self.vehicle.sysid} steers like a car{turn}: it cannot pivot, "
+                         "so it swings wide of the route's sharp corners and turns (planned for pivot turns); "
+                         "clearance is watched and every violation reported")
+
+    def _notice(self, kind: str, text: str, severity: str = "warning", **fields: Any) -> None:
+        """Something the user should know now: on the terminal as well as in the log."""
+        self.log.event(kind, severity, text, **fields)
+        self.show(text + "\n")
 
     def _recover(self, what: str) -> None:
         """The vehicle is heard again, or has rebooted: from where it is now, check it still holds our
@@ -437,6 +503,60 @@ class MissionRun:
             self.started_s = self.sim_time_s
         if rebooted:
             self.recover_why = "vehicle rebooted"
+        self._watch_clearance()
+        self._watch_stall()
+
+    def _watch_clearance(self) -> None:
+        """Safety whatever the autopilot (ArduPilot knows nothing of our map): the rover's centre within its
+        radius of a cell known blocked is a clearance violation, inside one a collision; each spell is
+        reported as it begins, on the terminal and in the log, and counted once."""
+        assert self.position is not None
+        e, n = self.position
+        r = self.mission.vehicle.radius_m
+        d = clearance(np.array([[e, n]]), self.known, self.res, max(r, self.res))
+        x, y = int(e // self.res), int(n // self.res)
+        inside = 0 <= y < self.known.shape[0] and 0 <= x < self.known.shape[1] and bool(self.known[y, x])
+        if not (inside or d < r):
+            if self.spell is not None:
+                self.log.event("clearance", "info", f"clear again after {self.sim_time_s - self.spell[0]:.1f} s "
+                               f"(closest {self.spell[1]:.2f} m)", clearance_m=self.spell[1], inside=False)
+                self.spell = None
+            return
+        self.summary.min_clearance_m = min(self.summary.min_clearance_m if self.summary.min_clearance_m is not None
+                                           else math.inf, d)
+        new = self.spell is None
+        if new:
+            self.spell = [self.sim_time_s, d, False]
+            self.summary.clearance_violations += 1
+        self.spell[1] = min(self.spell[1], d)
+        if inside and not self.spell[2]:
+            self.spell[2] = True
+            self.summary.collisions += 1
+            self._notice("clearance", f"collision: the rover's centre is inside blocked cell ({x}, {y}) at "
+                         f"({e:.2f}, {n:.2f})", "error", clearance_m=0.0, inside=True, east=e, north=n)
+        elif new:
+            self._notice("clearance", f"clearance violation: the rover's centre {d:.2f} m from a blocked cell at "
+                         f"({e:.2f}, {n:.2f}), within its radius {r:g} m", clearance_m=d, inside=False,
+                         east=e, north=n)
+
+    def _watch_stall(self) -> None:
+        """A rover driving its mission that has stopped moving and turning is up against something unseen
+        (between two lidar rays, or lower than the lidar): a collision, marked ahead of it, and a replan."""
+        assert self.position is not None
+        here = (self.sim_time_s, *self.position, self.heading or 0.0)
+        moving = self.still is not None and (math.dist(here[1:3], self.still[1:3]) > STALL_MOVE_M or
+                                            abs((here[3] - self.still[3] + 180.0) % 360.0 - 180.0) > STALL_TURN_DEG)
+        if self.still is None or moving or self.mode != ROVER_MODES["AUTO"] or not self.armed or self.done:
+            self.still = here
+            return
+        if here[0] - self.still[0] >= STALL_S and not self.collided:
+            self.summary.collisions += 1
+            self._notice("collision", f"stalled: the rover has not moved for {here[0] - self.still[0]:.1f} s in "
+                         f"AUTO at ({here[1]:.2f}, {here[2]:.2f}); something unseen is in the way: replanning",
+                         "error", east=here[1], north=here[2])
+            self._bumped()
+            self.collided = True
+            self.still = here
 
     def _measure_clock(self) -> None:
         """The vehicle's clock rate against ours, over windows of two seconds or more (1 when lock-stepped)."""
@@ -536,6 +656,8 @@ class MissionRun:
             if self.goals and tuple(int(v) for v in cell) == self.goals[0] and self.position is not None and \
                     math.dist(((cell + 0.5) * self.res).tolist(), self.position) <= radius + self.res:
                 self._reached(seq)
+        if complete and self.goals:
+            self.ended = True
 
     def _reached(self, seq: int) -> None:
         if self.route is None or not 1 <= seq < len(self.route.marks):
@@ -545,6 +667,7 @@ class MissionRun:
             self.summary.waypoints_reached.append(cell)
         if self.goals and cell == self.goals[0]:
             self.goals.pop(0)
+            self.ended_early = 0
             self.log.event("goal", "info", f"goal {cell} reached", goal=list(cell))
 
     def _status(self) -> str:
@@ -556,12 +679,16 @@ class MissionRun:
         return (f"waypoint {min(self.current, n)}/{n}  to goal {to_goal}  replans {self.summary.replans}  "
                 f"collisions {self.summary.collisions}  sim {self.sim_time_s - (self.started_s or 0.0):.1f} s")
 
-    def hold(self) -> None:
-        """Best effort: switch the vehicle to HOLD (on Ctrl-C or an error)."""
-        with contextlib.suppress(OSError):
-            self.conn.mav.command_long_send(self.vehicle.sysid, self.vehicle.compid, mavlink.MAV_CMD_DO_SET_MODE, 0,
-                                            mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, ROVER_MODES["HOLD"],
-                                            0, 0, 0, 0, 0)
+    def hold(self) -> bool:
+        """Stop the rover (Ctrl-C, SIGTERM, an error): HOLD, resent until the vehicle acknowledges it (or its
+        HEARTBEAT shows HOLD), for about two seconds at most; says on the terminal whether it took."""
+        try:
+            set_mode(self.conn, self.vehicle, "HOLD", timeout_s=HOLD_RESEND_S, retries=HOLD_RETRIES)
+        except (LinkError, OSError) as e:
+            self._notice("hold", f"HOLD not confirmed by vehicle {self.vehicle.sysid}: {e}", "error")
+            return False
+        self._notice("hold", f"vehicle {self.vehicle.sysid} in HOLD (acknowledged)", "info")
+        return True
 
 
 def _progress_line(text: str) -> None:

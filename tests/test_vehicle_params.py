@@ -23,7 +23,8 @@ def test_the_vehicles_wp_radius_is_planned_for_not_the_missions(tmp_path):
         try:
             vehicle = wait_vehicle(conn, 10)
             got = read_params(conn, vehicle, ["WP_RADIUS", "NO_SUCH_PARAM"], timeout_s=0.3, retries=2)
-            run = MissionRun(conn, vehicle, mission, mission.planner, mission.grid.blocked, show=lambda text: None,
+            shown: list[str] = []
+            run = MissionRun(conn, vehicle, mission, mission.planner, mission.grid.blocked, show=shown.append,
                              log=RunLog(rec, mission))
             run.read_vehicle_params()
         finally:
@@ -35,4 +36,5 @@ def test_the_vehicles_wp_radius_is_planned_for_not_the_missions(tmp_path):
     events = [json.loads(m.data) for ch, m in LogReader(tmp_path / "run.mcap").messages()
               if ch.topic == "/planner/events"]
     assert [(e["kind"], e["WP_RADIUS"]) for e in events] == [("vehicle_params", 2.0)]
-    assert "the mission says 0.3" in events[0]["message"]
+    assert "the mission says WP_RADIUS 0.3" in events[0]["message"]
+    assert shown == [events[0]["message"] + "\n"]  # said on the terminal too, not only in the log

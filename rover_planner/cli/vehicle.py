@@ -166,7 +166,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
         if args.sign_gcs and key is None:
             raise InputError("serve", "--sign-gcs", "", "needs a signing key (--signing-key, ...)")
         service = PlannerService(mission, args.vehicle, args.gcs, args.known, args.gcs_sysid, args.wait, log=log,
-                                 signing_key=key, sign_gcs=args.sign_gcs, allowed_gcs=args.allow_gcs)
+                                 signing_key=key, sign_gcs=args.sign_gcs, allowed_gcs=args.allow_gcs,
+                                 ready_timeout_s=args.ready_timeout, arm_timeout_s=args.arm_timeout)
         signal.signal(signal.SIGTERM, lambda *_: service.stop())
         print(f"rover-planner: serving vehicle {service.vehicle.sysid} ({args.vehicle}) to {', '.join(args.gcs)}; "
               "go-to commands are planned", flush=True)

@@ -52,9 +52,11 @@ def transient(reason: str) -> bool:
 
 
 def statustext_chunks(text: str, width: int = 50) -> list[bytes]:
-    """`text` cut into STATUSTEXT-sized pieces (MAVLink 2 sends them with one id and chunk_seq 0, 1, ...)."""
+    """`text` cut into STATUSTEXT-sized pieces (MAVLink 2 sends them with one id and chunk_seq 0, 1, ...); a
+    chunk shorter than `width` ends the text, so a long one that fills its last chunk gets an empty one."""
     data = text.encode("utf-8", "replace")
-    return [data[i:i + width] for i in range(0, max(len(data), 1), width)]
+    chunks = [data[i:i + width] for i in range(0, max(len(data), 1), width)]
+    return [*chunks, b""] if len(chunks) > 1 and len(chunks[-1]) == width else chunks
 
 
 @dataclass

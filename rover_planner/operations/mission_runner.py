@@ -232,10 +232,15 @@ class MissionRun:
         set_mode(self.conn, self.vehicle, "AUTO")
 
     def go_to(self, goals: list[tuple[int, int]]) -> None:
-        """New goals: plan from where the rover is, upload, AUTO (the vehicle starts the route at item 1)."""
+        """New goals: once the vehicle is ready, plan from where the rover is, upload, start the route at
+        item 1, arm if it is not, AUTO."""
         self.goals = list(goals)
         try:
+            wait_ready(self.conn, self.vehicle, self.ready_timeout_s, show=lambda text: self.show(text + "\n"))
             self.plan_and_upload()
+            self.client.set_current(1)
+            if not self.armed:
+                arm_when_ready(self.conn, self.vehicle, self.arm_timeout_s, show=lambda text: self.show(text + "\n"))
             set_mode(self.conn, self.vehicle, "AUTO")
         except RoverPlannerError:
             self.goals = []

@@ -29,10 +29,11 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.common.errors import RoverPlannerError
+from rover_planner.common.errors import PlanningError, RoverPlannerError
 from rover_planner.mavlink.rate_limit import RateLimit
 from rover_planner.mavlink.signing import sign_connection, signing_timestamp
 from rover_planner.mavlink.vehicle_commands import Vehicle, connect, request_message, wait_vehicle
+from rover_planner.mavlink.vehicle_status import status_watch, statustext_chunks
 from rover_planner.mission.geo import GeoPoint, geo_to_enu
 from rover_planner.mission.schema import Mission
 from rover_planner.operations.mission_runner import MissionRun, known_grid
@@ -50,11 +51,13 @@ class PlannerService:
     def __init__(self, mission: Mission, vehicle_url: str, gcs_urls: list[str], known: str = "map",
                  sysid: int = 255, wait_s: float = 10.0, log: RunLog | None = None,
                  signing_key: bytes | None = None, sign_gcs: bool = False,
-                 allowed_gcs: frozenset[int] | None = None) -> None:
+                 allowed_gcs: frozenset[int] | None = None, ready_timeout_s: float = 60.0,
+                 arm_timeout_s: float = 60.0) -> None:
         self.mission = mission
         self.signed = signing_key is not None
         self.allowed_gcs = allowed_gcs  # None: every ground station may command the vehicle through us
         self.ignored: dict[int, int] = {}
+        self._text_id = 0  # STATUSTEXT id of the last text sent in chunks
         self.limit = RateLimit()  # per GCS link
         log = log or RunLog(None, mission)
         self.vehicle_conn = connect(vehicle_url, sysid, SERVICE_COMPID, option="--vehicle")  # MAVLink 2 for all links
@@ -76,6 +79,7 @@ class PlannerService:
         self._serving = False  # reading the GCS links (never re-entered from a hook)
         self._waiting = True  # the loop is not reading the GCS links itself: the hooks do (set up, uploads)
         self._served = 0.0  # when the GCS links were last read from a hook
+        status_watch(self.vehicle_conn)
         self.vehicle: Vehicle = wait_vehicle(self.vehicle_conn, wait_s)
         request_message(self.vehicle_conn, self.vehicle, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
         self.as_vehicle = mavlink.MAVLink(None, srcSystem=self.vehicle.sysid, srcComponent=self.vehicle.compid)
@@ -83,7 +87,8 @@ class PlannerService:
             sig = self.as_vehicle.signing
             sig.secret_key, sig.sign_outgoing, sig.timestamp = signing_key, True, signing_timestamp()
         self.follower = MissionRun(self.vehicle_conn, self.vehicle, replace(mission, goals=[]), mission.planner,
-                                   known_grid(mission, known), show=lambda text: None, log=log)
+                                   known_grid(mission, known), show=self._tell, log=log,
+                                   ready_timeout_s=ready_timeout_s, arm_timeout_s=arm_timeout_s)
         log.grid(self.follower.known, now=True)
         # While an upload or a command waits on the vehicle link, the ground stations are read from its hooks.
         self.vehicle_conn.message_hooks.append(lambda conn, msg: self._serve_gcs_meanwhile())
@@ -186,6 +191,10 @@ class PlannerService:
             self._status(self.goto(msg.lat_int / 1e7, msg.lon_int / 1e7)[1])
             return
         lat, lon = (msg.x / 1e7, msg.y / 1e7) if kind == "COMMAND_INT" else (msg.param5, msg.param6)
+        if self.vehicle_conn.status_watch.of(self.vehicle.sysid).waiting_for() is not None:
+            # Planning waits for the vehicle to be ready: tell the GCS it is in hand, so it does not resend.
+            self._say(mavlink.MAVLink_command_ack_message(msg.command, mavlink.MAV_RESULT_IN_PROGRESS, 0, 0,
+                                                          msg.get_srcSystem(), msg.get_srcComponent()))
         result, text = self.goto(lat, lon)
         # The ACK first, as the vehicle would answer, then what was planned.
         self._say(mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0, msg.get_srcSystem(),
@@ -221,16 +230,26 @@ class PlannerService:
         f = self.follower
         try:
             f.go_to([cell])
-        except RoverPlannerError as err:
+        except PlanningError as err:
             return mavlink.MAV_RESULT_FAILED, (warn, f"no route: {err}")
+        except RoverPlannerError as err:  # the vehicle's refusal, in its own words: the whole of it
+            return mavlink.MAV_RESULT_FAILED, (warn, f"go-to failed: {err}")
         assert f.route is not None
         m = route_metrics(f.route.cells, res, 0.0, f.heading)
         text = f"route: {len(f.route.marks) - 1} waypoints, {m.turns} turns, {m.length_m:.1f} m"
         return mavlink.MAV_RESULT_ACCEPTED, (mavlink.MAV_SEVERITY_INFO, text)
 
     def _status(self, text: tuple[int, str]) -> None:
+        """STATUSTEXT to every GCS in the vehicle's name: a long text in chunks, as MAVLink 2 joins them."""
         severity, words = text
-        self._say(mavlink.MAVLink_statustext_message(severity, words.encode()[:50]))
+        chunks = statustext_chunks(words)
+        self._text_id = self._text_id % 65535 + 1 if len(chunks) > 1 else 0
+        for seq, chunk in enumerate(chunks):
+            self._say(mavlink.MAVLink_statustext_message(severity, chunk, self._text_id, seq))
+
+    def _tell(self, text: str) -> None:
+        """What the follower would show on a terminal goes to the ground stations (a long wait, a violation)."""
+        self._status((mavlink.MAV_SEVERITY_INFO, text.strip()))
 
     def close(self) -> None:
         self.follower.log.grid(self.follower.known, now=True)

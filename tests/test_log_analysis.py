@@ -91,6 +91,68 @@ def _drive(v: _Vehicle, lost_every: int = 0) -> None:
         yaw += rate * 0.1
 
 
+def _at(v: _Vehicle, t_ms: int, east: float, north: float, vn: float = 0.0, ve: float = 0.0) -> None:
+    """A GLOBAL_POSITION_INT at `east`, `north` metres from ORIGIN (lat = lon = 0 exactly for None)."""
+    lat = ORIGIN[0] + north / 111_320.0
+    lon = ORIGIN[1] + east / (111_320.0 * math.cos(math.radians(ORIGIN[0])))
+    v.send(mavlink.MAVLink_global_position_int_message(t_ms, round(lat * 1e7), round(lon * 1e7), 0, 0,
+                                                       round(vn * 100), round(ve * 100), 0, 0))
+
+
+def _booting(v: _Vehicle, t_ms: int) -> None:
+    """What ArduPilot sends before its GPS has a fix: a position at lat = lon = 0."""
+    v.send(mavlink.MAVLink_global_position_int_message(t_ms, 0, 0, 0, 0, 0, 0, 0, 0))
+
+
+def _gps(v: _Vehicle, fix_type: int) -> None:
+    v.send(mavlink.MAVLink_gps_raw_int_message(0, fix_type, 0, 0, 0, 100, 100, 0, 0, 12))
+
+
+def test_positions_before_the_first_fix_are_left_out(tmp_path):
+    from rover_planner.telemetry.log_report import summary_json, summary_text
+
+    v = _Vehicle(tmp_path / "boot.mcap")
+    _gps(v, 0)
+    for i in range(3):
+        _booting(v, i * 100)
+    _gps(v, 2)  # a 2D fix: a position, but not yet one to trust
+    _at(v, 300, 5.0, 5.0)
+    _at(v, 400, 5.0, 5.0)
+    _gps(v, 3)
+    for i in range(10):  # 0.9 m north at 1 m/s
+        _at(v, 500 + i * 100, 0.0, i * 0.1, vn=1.0)
+    _booting(v, 1500)  # a dropout after the fix is no jump to the equator either
+    v.rec.close()
+    a = analyse(tmp_path / "boot.mcap")
+    assert a.samples_without_fix == 6 and a.track is not None and len(a.track.t) == 10
+    assert a.track.t[0] == 0.5 and abs(a.distance_m - 0.9) < 0.01 and abs(a.sim_s - 0.9) < 1e-9
+    assert np.abs(a.track.east).max() < 1e-2 and np.abs(a.track.north).max() < 0.91  # the --png's track
+    assert summary_json(a)["track_samples"] == 10 and summary_json(a)["samples_without_fix"] == 6
+    (row,) = [line for line in summary_text(a).splitlines() if line.startswith("track ")]
+    assert row.split(None, 1)[1] == "10 samples (6 without a valid fix ignored)"
+
+
+def test_without_gps_raw_int_only_lat_lon_zero_is_left_out(tmp_path):
+    v = _Vehicle(tmp_path / "tlog.mcap", origin_meta=False)  # an imported tlog: metres from the first fix
+    for i in range(3):
+        _booting(v, i * 100)
+    for i in range(5):
+        _at(v, 300 + i * 100, 2.0 + i * 0.1, 0.0, ve=1.0)
+    v.rec.close()
+    a = analyse(tmp_path / "tlog.mcap")
+    assert a.samples_without_fix == 3 and a.track is not None and len(a.track.t) == 5
+    assert abs(a.track.east[0]) < 1e-9 and abs(a.track.east[-1] - 0.4) < 0.01
+
+
+def test_a_log_that_never_had_a_fix_has_no_track(tmp_path):
+    v = _Vehicle(tmp_path / "nofix.mcap")
+    _gps(v, 1)
+    _at(v, 0, 1.0, 1.0)
+    v.rec.close()
+    a = analyse(tmp_path / "nofix.mcap")
+    assert a.track is None and a.samples_without_fix == 1 and a.distance_m == 0.0
+
+
 def test_motion_turns_and_distance(tmp_path):
     v = _Vehicle(tmp_path / "drive.mcap")
     _drive(v)

@@ -4,6 +4,10 @@ One linear pass over the MCAP file (`log_reader`); only the messages the metrics
 are decoded from JSON, everything else is counted by channel. Times are the vehicle's
 (`time_boot_ms`, simulated time for the SITL stub) except `wall_s`, the span of the log.
 
+- track: the vehicle's GLOBAL_POSITION_INT from its first valid fix on. A sample at lat = lon = 0
+  (what ArduPilot sends while it boots, before any fix) is dropped, and in a log with GPS_RAW_INT
+  so is every sample before the first GPS_RAW_INT with fix_type >= 3 (a 3D fix); every metric
+  below, and the plot, use only what is left.
 - moving / pivoting / stopped: per GLOBAL_POSITION_INT interval, ground speed >= 0.1 m/s
   is moving; slower with |yaw rate| >= 3 deg/s (ATTITUDE) is pivoting; else stopped.
 - turns: spells of |yaw rate| >= 10 deg/s whose net heading change is at least 20 deg.
@@ -41,6 +45,7 @@ MOVING_M_S = 0.1
 PIVOT_DEG_S = 3.0
 TURN_DEG_S = 10.0
 TURN_MIN_DEG = 20.0
+FIX_3D = 3  # GPS_FIX_TYPE_3D_FIX (pymavlink's dialect costs a quarter second to import for one number)
 MAX_GAP_S = 5.0  # longer silences (a lost link) are not counted as moving, pivoting or stopped
 
 
@@ -101,6 +106,7 @@ class LogAnalysis:
     replans: int = 0
     planning_ms: list[float] = field(default_factory=list)
     obstacle_reports: int = 0
+    samples_without_fix: int = 0  # GLOBAL_POSITION_INTs left out of the track (lat = lon = 0, or before the 3D fix)
     min_clearance_m: float | None = None
     collisions: int = 0
     links: list[LinkQuality] = field(default_factory=list)
@@ -160,7 +166,7 @@ def _nearest_in_window(blocked: np.ndarray, res: float, points: np.ndarray, cx: 
 
 
 # The message types decoded (everything else is only counted), by direction.
-_FROM_VEHICLE = {"GLOBAL_POSITION_INT", "ATTITUDE", "MISSION_ITEM_REACHED", "STATUSTEXT", "MISSION_ACK"}
+_FROM_VEHICLE = {"GLOBAL_POSITION_INT", "GPS_RAW_INT", "ATTITUDE", "MISSION_ITEM_REACHED", "STATUSTEXT", "MISSION_ACK"}
 _TO_VEHICLE = {"MISSION_COUNT", "MISSION_ITEM_INT"}
 _TOPICS = {"/planner/events", "/route", "/obstacles", "/map"}
 
@@ -170,6 +176,8 @@ class _Pass:
 
     def __init__(self) -> None:
         self.positions: list[tuple[int, int, int, int, int]] = []  # time_boot_ms, lat, lon, vx, vy
+        self.gps_raw = False  # a GPS_RAW_INT heard: its fix_type says from when positions hold
+        self.first_fix: int | None = None  # len(positions) at the first GPS_RAW_INT with a 3D fix
         self.attitude: list[tuple[int, float, float]] = []  # time_boot_ms, yaw, yawspeed
         self.reached: list[int] = []
         self.collision_times: list[int] = []
@@ -187,13 +195,18 @@ class _Pass:
 
     def message(self, kind: str, direction: str, data: dict[str, Any], log_time: int, sysid: int = 0) -> None:
         if direction == "from":
-            if kind in ("GLOBAL_POSITION_INT", "ATTITUDE"):
+            if kind in ("GLOBAL_POSITION_INT", "GPS_RAW_INT", "ATTITUDE"):
                 if self.vehicle_sysid is None:
                     self.vehicle_sysid = sysid  # one track: the first vehicle heard, if a log holds several
                 elif sysid != self.vehicle_sysid:
                     return
             if kind == "GLOBAL_POSITION_INT":
                 self.positions.append((data["time_boot_ms"], data["lat"], data["lon"], data["vx"], data["vy"]))
+            elif kind == "GPS_RAW_INT":
+                # File order, not time: GPS_RAW_INT's time_usec is GPS (epoch) time on ArduPilot, boot time elsewhere.
+                self.gps_raw = True
+                if self.first_fix is None and data["fix_type"] >= FIX_3D:
+                    self.first_fix = len(self.positions)
             elif kind == "ATTITUDE":
                 self.attitude.append((data["time_boot_ms"], data["yaw"] or 0.0, data["yawspeed"] or 0.0))
             elif kind == "MISSION_ITEM_REACHED":
@@ -388,8 +401,10 @@ def _finish(p: _Pass, reader: LogReader) -> LogAnalysis:
         g = json.loads(p.last_map)
         cells = np.frombuffer(base64.b64decode(g["data"]), dtype=np.uint8)
         a.grid = (cells.reshape(-1, g["column_count"]) > 0, float(g["cell_size"]["x"]))
-    if p.positions:
-        a.track = _track(p, meta)
+    fixed = _fixed(p)
+    a.samples_without_fix = int(len(fixed) - fixed.sum())
+    if fixed.any():
+        a.track = _track(np.array(p.positions, dtype=float)[fixed], p.attitude, meta)
         _motion(a, a.track, p)
         if a.grid is not None:
             a.min_clearance_m = min_clearance(a.grid[0], a.grid[1], np.column_stack([a.track.east, a.track.north]))
@@ -411,8 +426,17 @@ def _message_counts(counts: Counter, reader: LogReader) -> dict[str, Counter]:
     return dict(sorted(out.items()))
 
 
-def _track(p: _Pass, meta: dict[str, str]) -> Track:
-    pos = np.array(p.positions, dtype=float)
+def _fixed(p: _Pass) -> np.ndarray:
+    """Which of `p.positions` the track keeps: those from the first valid fix on (see the module's doc)."""
+    pos = np.array(p.positions, dtype=np.int64).reshape(-1, 5)
+    first = 0
+    if p.gps_raw:  # a log without GPS_RAW_INT (an imported tlog may lack it) has only lat = lon = 0 to go by
+        first = p.first_fix if p.first_fix is not None else len(pos)
+    return (np.arange(len(pos)) >= first) & ((pos[:, 1] != 0) | (pos[:, 2] != 0))
+
+
+def _track(pos: np.ndarray, attitude: list[tuple[int, float, float]], meta: dict[str, str]) -> Track:
+    """The track of `pos` (rows of time_boot_ms, lat, lon, vx, vy: GLOBAL_POSITION_INT's units), not empty."""
     lat, lon = pos[:, 1] / 1e7, pos[:, 2] / 1e7
     if "origin" in meta:
         o_lat, o_lon, o_alt = (float(v) for v in meta["origin"].split(","))
@@ -422,8 +446,8 @@ def _track(p: _Pass, meta: dict[str, str]) -> Track:
     east, north = geo_to_enu_arrays(origin, lat, lon)
     speed = np.hypot(pos[:, 3], pos[:, 4]) / 100.0
     t = pos[:, 0] / 1000.0
-    if p.attitude:
-        att = np.array(p.attitude, dtype=float)
+    if attitude:
+        att = np.array(attitude, dtype=float)
         heading = np.degrees(np.interp(t, att[:, 0] / 1000.0, np.unwrap(att[:, 1]))) % 360.0
     else:
         heading = np.degrees(np.arctan2(pos[:, 4], pos[:, 3])) % 360.0

@@ -37,6 +37,8 @@ def summary_text(a: LogAnalysis) -> str:
         ("log", f"{a.path} ({'complete' if a.complete else 'cut short'})"),
         ("mission", a.mission or "-"),
         ("duration", f"{a.sim_s:.1f} s vehicle time, {a.wall_s:.1f} s wall"),
+        ("track", f"{len(a.track.t) if a.track is not None else 0} samples "
+                  f"({a.samples_without_fix} without a valid fix ignored)"),
         ("distance driven", f"{a.distance_m:.1f} m"),
         ("moving / pivoting / stopped", f"{a.moving_s:.1f} s / {a.pivoting_s:.1f} s / {a.stopped_s:.1f} s"),
         ("turns driven", str(a.turns)),
@@ -65,7 +67,9 @@ def summary_json(a: LogAnalysis) -> dict[str, Any]:
     """The `replay --json` object of one log."""
     return {
         "log": a.path, "complete": a.complete, "problem": a.problem or None, "mission": a.mission or None,
-        "sim_s": a.sim_s, "wall_s": a.wall_s, "distance_m": a.distance_m,
+        "sim_s": a.sim_s, "wall_s": a.wall_s,
+        "track_samples": len(a.track.t) if a.track is not None else 0, "samples_without_fix": a.samples_without_fix,
+        "distance_m": a.distance_m,
         "moving_s": a.moving_s, "pivoting_s": a.pivoting_s, "stopped_s": a.stopped_s, "turns": a.turns,
         "waypoints_reached": a.waypoints_reached,
         "uploads": [{"items": u.items, "seconds": u.seconds, "resent": u.resent, "accepted": u.accepted,

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.telemetry.log_analysis import analyse, min_clearance
+from rover_planner.telemetry.log_analysis import analyse, clearances
 from rover_planner.telemetry.log_reader import LogReader
 from rover_planner.telemetry.recorder import Recorder
 
@@ -19,21 +19,19 @@ ORIGIN = (-35.363262, 149.165237)
 
 @given(st.integers(2, 24), st.integers(2, 24), st.floats(0.0, 0.4), st.sampled_from([0.25, 0.5, 1.0]),
        st.integers(0, 2**31), st.integers(1, 30))
-def test_min_clearance_equals_brute_force(h, w, density, res, seed, n):
+def test_clearances_equal_brute_force(h, w, density, res, seed, n):
     rng = np.random.default_rng(seed)
     blocked = rng.random((h, w)) < density
     points = rng.random((n, 2)) * [w * res, h * res]
-    got = min_clearance(blocked, res, points)
+    got = clearances(blocked, res, points)
     ys, xs = np.nonzero(blocked)
     if len(ys) == 0:
-        assert got is None
+        assert np.isinf(got).all() and len(got) == n
         return
-    best = math.inf
-    for e, north in points:
+    for (e, north), d in zip(points, got, strict=True):
         dx = np.maximum(np.maximum(xs * res - e, e - (xs + 1) * res), 0.0)
         dy = np.maximum(np.maximum(ys * res - north, north - (ys + 1) * res), 0.0)
-        best = min(best, float(np.sqrt(dx * dx + dy * dy).min()))
-    assert got is not None and abs(got - best) < 1e-9
+        assert abs(d - float(np.sqrt(dx * dx + dy * dy).min())) < 1e-9
 
 
 class _Vehicle:
@@ -151,6 +149,76 @@ def test_a_log_that_never_had_a_fix_has_no_track(tmp_path):
     v.rec.close()
     a = analyse(tmp_path / "nofix.mcap")
     assert a.track is None and a.samples_without_fix == 1 and a.distance_m == 0.0
+
+
+# 10 x 5 m at 0.5 m per cell; one 1 m square block, east 5-6 m, north 2-3 m; a rover of radius 0.4 m.
+_MISSION = f"""name: block
+origin: {{lat: {ORIGIN[0]}, lon: {ORIGIN[1]}, alt: 0.0}}
+map: {{size: [20, 10], resolution: 0.5, obstacles: [{{rect: [[10, 4], [11, 5]]}}]}}
+start: [0, 0]
+goal: [19, 0]
+vehicle: {{radius_m: 0.4}}
+"""
+
+
+def _pass_the_block(v: _Vehicle) -> None:
+    """3 samples while booting, then east through the block at north 2.5 (0.4 m to either side of it is
+    too close: 18 samples, 10 of them inside), south, and back west 0.25 m south of it (12 samples within
+    0.4 m, none inside); 1 m/s, 10 Hz, off the 0.1 m grid so no sample sits on a boundary."""
+    for i in range(3):
+        _booting(v, i * 100)
+    t = 300
+    legs = [[(0.05 + 0.1 * i, 2.5) for i in range(90)], [(9.05, 2.45 - 0.1 * i) for i in range(7)],
+            [(9.05 - 0.1 * i, 1.75) for i in range(90)]]
+    for e, n in (q for leg in legs for q in leg):
+        _at(v, t, e, n, ve=1.0)
+        t += 100
+
+
+def test_clearance_spells_with_the_missions_radius(tmp_path):
+    from rover_planner.mission.schema import load_mission
+    from rover_planner.telemetry.log_report import comparison_table, summary_json, summary_text
+    from rover_planner.telemetry.run_log import RunLog
+
+    (tmp_path / "block.yaml").write_text(_MISSION)
+    mission = load_mission(tmp_path / "block.yaml")
+    v = _Vehicle(tmp_path / "block.mcap", origin_meta=False)
+    log = RunLog(v.rec, mission)
+    log.session("run", ["rover-planner", "run", str(tmp_path / "block.yaml")])  # metadata and the YAML attached
+    log.grid(mission.grid.blocked, now=True)
+    _pass_the_block(v)
+    log.event("clearance", "warning", "0.20 m from a blocked cell", clearance_m=0.2, inside=False)
+    v.rec.close()
+    a = analyse(tmp_path / "block.mcap")
+    assert a.samples_without_fix == 3 and a.track is not None and len(a.track.t) == 187
+    assert (a.min_clearance_m, a.clearance_radius_m, a.clearance_violations, a.collision_spells) == (0.0, 0.4, 2, 1)
+    assert a.clearance_events == 1
+    j = summary_json(a)
+    assert (j["clearance_radius_m"], j["clearance_violations"], j["collision_spells"], j["clearance_events"]) == (
+        0.4, 2, 1, 1)
+    rows = dict(line.split("  ", 1) for line in summary_text(a).splitlines() if line.startswith("clearance "))
+    assert {k.strip(): v.strip() for k, v in rows.items()} == {
+        "clearance spells": "2 within 0.4 m (vehicle.radius_m), 1 with the centre inside a blocked cell",
+        "clearance events (live)": "1"}
+    header, row = comparison_table([a]).splitlines()
+    cols = dict(zip([h.strip() for h in header.split("  ") if h.strip()], row.split(), strict=True))
+    assert (cols["viol"], cols["in cell"], cols["clear m"]) == ("2", "1", "0.00")
+
+
+def test_without_the_radius_only_collision_spells_are_counted(tmp_path):
+    from rover_planner.telemetry.foxglove_messages import occupancy_grid
+    from rover_planner.telemetry.log_report import summary_json
+
+    v = _Vehicle(tmp_path / "noradius.mcap")  # a mission named in the metadata, its file not attached
+    blocked = np.zeros((10, 20), bool)
+    blocked[4:6, 10:12] = True
+    v.rec.publish("/map", occupancy_grid(0, blocked, 0.5))
+    _pass_the_block(v)
+    v.rec.close()
+    j = summary_json(analyse(tmp_path / "noradius.mcap"))
+    assert (j["min_clearance_m"], j["clearance_radius_m"], j["clearance_violations"], j["collision_spells"]) == (
+        0.0, None, None, 1)
+    assert j["samples_without_fix"] == 3 and j["clearance_events"] == 0
 
 
 def test_motion_turns_and_distance(tmp_path):

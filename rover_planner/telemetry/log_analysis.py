@@ -15,14 +15,18 @@ are decoded from JSON, everything else is counted by channel. Times are the vehi
   repeated MISSION_COUNTs plus every MISSION_ITEM_INT sent more than once (the planner's own
   "retries" counts its timeouts); one without an ACK is "unanswered".
 - clearance: from the rover's centre to the nearest blocked cell of the last `/map`
-  grid (the planner's knowledge at the end, discovered obstacles included).
+  grid (the planner's knowledge at the end, discovered obstacles included), per track
+  sample. Besides the least, spells (runs of consecutive samples) count how often the
+  rover came too close: "clearance violations" within the vehicle's radius (the attached
+  mission's `vehicle.radius_m`; none counted when the log lacks it), "collision spells"
+  with the centre inside a blocked cell.
 - link quality: MAVLink sequence gaps per link, sysid and compid of what was received.
 
 Example:
     >>> import numpy as np
     >>> blocked = np.zeros((5, 5), bool); blocked[2, 4] = True
-    >>> float(min_clearance(blocked, 1.0, np.array([[0.5, 2.5], [2.5, 2.5]])))
-    1.5
+    >>> clearances(blocked, 1.0, np.array([[0.5, 2.5], [2.5, 2.5], [4.2, 2.9]])).tolist()
+    [3.5, 1.5, 0.0]
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 from rover_planner.mission.geo import GeoPoint, geo_to_enu_arrays
 from rover_planner.telemetry.log_reader import LogReader, from_vehicle, is_raw, to_vehicle
@@ -108,6 +113,10 @@ class LogAnalysis:
     obstacle_reports: int = 0
     samples_without_fix: int = 0  # GLOBAL_POSITION_INTs left out of the track (lat = lon = 0, or before the 3D fix)
     min_clearance_m: float | None = None
+    clearance_radius_m: float | None = None  # the mission's vehicle.radius_m, if the log carries it
+    clearance_violations: int | None = None  # spells within clearance_radius_m of a blocked cell (None: no radius)
+    collision_spells: int | None = None  # spells with the centre inside a blocked cell (None: no /map)
+    clearance_events: int = 0  # the planner's own "clearance" events, counted live
     collisions: int = 0
     links: list[LinkQuality] = field(default_factory=list)
     messages: dict[str, Counter] = field(default_factory=dict)  # type -> {"from vehicle": n, "to vehicle": n, ...}
@@ -118,39 +127,42 @@ class LogAnalysis:
     grid: tuple[np.ndarray, float] | None = None  # the last /map: blocked[y, x], resolution
 
 
-def min_clearance(blocked: np.ndarray, resolution: float, points: np.ndarray) -> float | None:
-    """The least distance (m) from any of `points` (east, north) to a blocked cell's square; None if none is."""
-    if not blocked.any() or len(points) == 0:
-        return None
+def clearances(blocked: np.ndarray, resolution: float, points: np.ndarray) -> np.ndarray:
+    """The distance (m) from each of `points` (east, north) to the nearest blocked cell's square: 0 inside
+    one, infinity when no cell is blocked."""
+    out = np.full(len(points), math.inf)
+    if not blocked.any():
+        return out
     h, w = blocked.shape
     cells = np.floor(points / resolution).astype(np.int64)
-    best = math.inf
     # Points share the search of their cell: a window that holds the obstacle nearest the cell's
     # centre, widened by one cell, holds the obstacle nearest any point in the cell.
-    for (cx, cy), group in _groups(cells, points):
+    for (cx, cy), rows in _groups(cells):
         k = 2
         centre = np.array([[(cx + 0.5) * resolution, (cy + 0.5) * resolution]])
         while (d := _nearest_in_window(blocked, resolution, centre, cx, cy, k)) is None and k <= max(h, w):
             k *= 2
         if d is None:
             continue
-        k = max(k, int(d / resolution) + 3)
-        d = _nearest_in_window(blocked, resolution, group, cx, cy, k)
+        k = max(k, int(d[0] / resolution) + 3)
+        d = _nearest_in_window(blocked, resolution, points[rows], cx, cy, k)
         if d is not None:
-            best = min(best, d)
-    return best if math.isfinite(best) else None
+            out[rows] = d
+    return out
 
 
-def _groups(cells: np.ndarray, points: np.ndarray) -> list[tuple[tuple[int, int], np.ndarray]]:
+def _groups(cells: np.ndarray) -> list[tuple[tuple[int, int], np.ndarray]]:
+    """Each distinct cell of `cells` and the rows that fall in it."""
     keys, inverse = np.unique(cells, axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
     order = np.argsort(inverse, kind="stable")
     bounds = np.searchsorted(inverse[order], np.arange(len(keys) + 1))
-    return [((int(keys[i, 0]), int(keys[i, 1])), points[order[bounds[i]:bounds[i + 1]]]) for i in range(len(keys))]
+    return [((int(keys[i, 0]), int(keys[i, 1])), order[bounds[i]:bounds[i + 1]]) for i in range(len(keys))]
 
 
-def _nearest_in_window(blocked: np.ndarray, res: float, points: np.ndarray, cx: int, cy: int, k: int) -> float | None:
-    """The least distance from `points` to a blocked cell within k cells of (cx, cy); None if there is none."""
+def _nearest_in_window(blocked: np.ndarray, res: float, points: np.ndarray, cx: int, cy: int,
+                       k: int) -> np.ndarray | None:
+    """Each point's distance to the nearest blocked cell within k cells of (cx, cy); None if there is none."""
     h, w = blocked.shape
     y0, y1, x0, x1 = max(cy - k, 0), min(cy + k + 1, h), max(cx - k, 0), min(cx + k + 1, w)
     if y0 >= y1 or x0 >= x1:
@@ -162,7 +174,16 @@ def _nearest_in_window(blocked: np.ndarray, res: float, points: np.ndarray, cx: 
     e, n = points[:, :1], points[:, 1:2]
     dx = np.maximum(np.maximum(xs * res - e, e - (xs + 1) * res), 0.0)
     dy = np.maximum(np.maximum(ys * res - n, n - (ys + 1) * res), 0.0)
-    return float(np.sqrt(dx * dx + dy * dy).min())
+    return np.sqrt(dx * dx + dy * dy).min(axis=1)
+
+
+def spells(flags: np.ndarray) -> int:
+    """The runs of consecutive True in `flags`.
+
+    >>> spells(np.array([True, True, False, True, False, False, True]))
+    3
+    """
+    return int(np.count_nonzero(flags[1:] & ~flags[:-1])) + int(len(flags) > 0 and flags[0])
 
 
 # The message types decoded (everything else is only counted), by direction.
@@ -389,6 +410,7 @@ def _finish(p: _Pass, reader: LogReader) -> LogAnalysis:
     a.waypoints_reached = len(p.reached)
     a.plans = sum(e.get("kind") == "plan" for e in p.events)
     a.replans = sum(e.get("kind") == "replan" for e in p.events)
+    a.clearance_events = sum(e.get("kind") == "clearance" for e in p.events)
     a.planning_ms = [float(e["planning_ms"]) for e in p.events if e.get("kind") in ("plan", "replan")]
     a.routes = p.routes
     if p.obstacles:
@@ -407,11 +429,38 @@ def _finish(p: _Pass, reader: LogReader) -> LogAnalysis:
         a.track = _track(np.array(p.positions, dtype=float)[fixed], p.attitude, meta)
         _motion(a, a.track, p)
         if a.grid is not None:
-            a.min_clearance_m = min_clearance(a.grid[0], a.grid[1], np.column_stack([a.track.east, a.track.north]))
+            _clearance(a, a.track, _vehicle_radius(meta, reader.attachments))
         for t in p.collision_times:
             i = int(np.searchsorted(a.track.t, t / 1000.0, side="right")) - 1
             a.collision_points.append((float(a.track.east[max(i, 0)]), float(a.track.north[max(i, 0)])))
     return a
+
+
+def _clearance(a: LogAnalysis, tr: Track, radius: float | None) -> None:
+    """Least clearance and the spells too close to, or inside, a blocked cell of the last /map."""
+    assert a.grid is not None
+    d = clearances(a.grid[0], a.grid[1], np.column_stack([tr.east, tr.north]))
+    if not np.isfinite(d).any():  # nothing blocked
+        return
+    a.min_clearance_m = float(d.min())
+    a.collision_spells = spells(d == 0.0)
+    if radius is not None:
+        a.clearance_radius_m = radius
+        a.clearance_violations = spells(d < radius)
+
+
+def _vehicle_radius(meta: dict[str, str], attachments: dict[str, bytes]) -> float | None:
+    """`vehicle.radius_m` of the mission the log was recorded with (the recorder attaches its YAML, named by
+    its path), None if the log lacks it: an imported tlog, a later part of a log cut by size, a mission
+    that gives no radius."""
+    name = Path(meta.get("mission", "")).name
+    data = next((d for path, d in attachments.items() if name and Path(path).name == name), None)
+    if data is None:
+        return None
+    try:  # only the one number: the map files a full mission check would open need not exist here
+        return float(yaml.safe_load(data)["vehicle"]["radius_m"])
+    except (yaml.YAMLError, KeyError, TypeError, ValueError):
+        return None
 
 
 def _message_counts(counts: Counter, reader: LogReader) -> dict[str, Counter]:

@@ -25,6 +25,15 @@ def _ms(values: list[float]) -> str:
     return f"{sum(values):.1f} ms total, median {statistics.median(values):.2f} ms"
 
 
+def _spells(a: LogAnalysis) -> str:
+    """The clearance spells of the report: violations only with a known radius, collisions with a map."""
+    if a.collision_spells is None:
+        return "-"
+    close = (f"{a.clearance_violations} within {a.clearance_radius_m:g} m (vehicle.radius_m)"
+             if a.clearance_violations is not None else "- within the radius (the log has no vehicle.radius_m)")
+    return f"{close}, {a.collision_spells} with the centre inside a blocked cell"
+
+
 def summary_text(a: LogAnalysis) -> str:
     """The summary table of one log."""
     ups = a.uploads
@@ -47,6 +56,8 @@ def summary_text(a: LogAnalysis) -> str:
         ("plans / replans", f"{a.plans} / {a.replans}, planning {_ms(a.planning_ms)}"),
         ("obstacle reports", str(a.obstacle_reports)),
         ("minimum clearance", clearance),
+        ("clearance spells", _spells(a)),
+        ("clearance events (live)", str(a.clearance_events)),
         ("collisions", str(a.collisions)),
     ]
     rows += [(f"link {q.link} {q.sysid}/{q.compid}", f"{q.received} received, {q.lost} lost ({100 * q.loss:.1f}%), "
@@ -75,7 +86,9 @@ def summary_json(a: LogAnalysis) -> dict[str, Any]:
         "uploads": [{"items": u.items, "seconds": u.seconds, "resent": u.resent, "accepted": u.accepted,
                      "answered": u.answered} for u in a.uploads],
         "plans": a.plans, "replans": a.replans, "planning_ms": a.planning_ms,
-        "obstacle_reports": a.obstacle_reports, "min_clearance_m": a.min_clearance_m, "collisions": a.collisions,
+        "obstacle_reports": a.obstacle_reports, "min_clearance_m": a.min_clearance_m,
+        "clearance_radius_m": a.clearance_radius_m, "clearance_violations": a.clearance_violations,
+        "collision_spells": a.collision_spells, "clearance_events": a.clearance_events, "collisions": a.collisions,
         "links": [{"link": q.link, "sysid": q.sysid, "compid": q.compid, "received": q.received, "lost": q.lost,
                    "duplicates": q.duplicates, "loss": q.loss} for q in a.links],
         "messages": {k: dict(c) for k, c in a.messages.items()},
@@ -88,8 +101,13 @@ _COLUMNS = [("sim s", lambda a: f"{a.sim_s:.1f}"), ("dist m", lambda a: f"{a.dis
             ("uploads", lambda a: str(len(a.uploads))), ("replans", lambda a: str(a.replans)),
             ("plan ms", lambda a: f"{sum(a.planning_ms):.1f}"),
             ("clear m", lambda a: f"{a.min_clearance_m:.2f}" if a.min_clearance_m is not None else "-"),
+            ("viol", lambda a: _count(a.clearance_violations)), ("in cell", lambda a: _count(a.collision_spells)),
             ("coll", lambda a: str(a.collisions)),
             ("loss %", lambda a: f"{100 * max((q.loss for q in a.links), default=0.0):.1f}")]
+
+
+def _count(n: int | None) -> str:
+    return "-" if n is None else str(n)
 
 
 def comparison_table(analyses: list[LogAnalysis]) -> str:

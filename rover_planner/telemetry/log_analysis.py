@@ -4,6 +4,10 @@ One linear pass over the MCAP file (`log_reader`); only the messages the metrics
 are decoded from JSON, everything else is counted by channel. Times are the vehicle's
 (`time_boot_ms`, simulated time for the SITL stub) except `wall_s`, the span of the log.
 
+- track: the vehicle's GLOBAL_POSITION_INT from its first valid fix on. A sample at lat = lon = 0
+  (what ArduPilot sends while it boots, before any fix) is dropped, and in a log with GPS_RAW_INT
+  so is every sample before the first GPS_RAW_INT with fix_type >= 3 (a 3D fix); every metric
+  below, and the plot, use only what is left.
 - moving / pivoting / stopped: per GLOBAL_POSITION_INT interval, ground speed >= 0.1 m/s
   is moving; slower with |yaw rate| >= 3 deg/s (ATTITUDE) is pivoting; else stopped.
 - turns: spells of |yaw rate| >= 10 deg/s whose net heading change is at least 20 deg.
@@ -11,14 +15,18 @@ are decoded from JSON, everything else is counted by channel. Times are the vehi
   repeated MISSION_COUNTs plus every MISSION_ITEM_INT sent more than once (the planner's own
   "retries" counts its timeouts); one without an ACK is "unanswered".
 - clearance: from the rover's centre to the nearest blocked cell of the last `/map`
-  grid (the planner's knowledge at the end, discovered obstacles included).
+  grid (the planner's knowledge at the end, discovered obstacles included), per track
+  sample. Besides the least, spells (runs of consecutive samples) count how often the
+  rover came too close: "clearance violations" within the vehicle's radius (the attached
+  mission's `vehicle.radius_m`; none counted when the log lacks it), "collision spells"
+  with the centre inside a blocked cell.
 - link quality: MAVLink sequence gaps per link, sysid and compid of what was received.
 
 Example:
     >>> import numpy as np
     >>> blocked = np.zeros((5, 5), bool); blocked[2, 4] = True
-    >>> float(min_clearance(blocked, 1.0, np.array([[0.5, 2.5], [2.5, 2.5]])))
-    1.5
+    >>> clearances(blocked, 1.0, np.array([[0.5, 2.5], [2.5, 2.5], [4.2, 2.9]])).tolist()
+    [3.5, 1.5, 0.0]
 """
 
 from __future__ import annotations
@@ -33,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 from rover_planner.mission.geo import GeoPoint, geo_to_enu_arrays
 from rover_planner.telemetry.log_reader import LogReader, from_vehicle, is_raw, to_vehicle
@@ -41,6 +50,7 @@ MOVING_M_S = 0.1
 PIVOT_DEG_S = 3.0
 TURN_DEG_S = 10.0
 TURN_MIN_DEG = 20.0
+FIX_3D = 3  # GPS_FIX_TYPE_3D_FIX (pymavlink's dialect costs a quarter second to import for one number)
 MAX_GAP_S = 5.0  # longer silences (a lost link) are not counted as moving, pivoting or stopped
 
 
@@ -101,7 +111,12 @@ class LogAnalysis:
     replans: int = 0
     planning_ms: list[float] = field(default_factory=list)
     obstacle_reports: int = 0
+    samples_without_fix: int = 0  # GLOBAL_POSITION_INTs left out of the track (lat = lon = 0, or before the 3D fix)
     min_clearance_m: float | None = None
+    clearance_radius_m: float | None = None  # the mission's vehicle.radius_m, if the log carries it
+    clearance_violations: int | None = None  # spells within clearance_radius_m of a blocked cell (None: no radius)
+    collision_spells: int | None = None  # spells with the centre inside a blocked cell (None: no /map)
+    clearance_events: int = 0  # the planner's own "clearance" events, counted live
     collisions: int = 0
     links: list[LinkQuality] = field(default_factory=list)
     messages: dict[str, Counter] = field(default_factory=dict)  # type -> {"from vehicle": n, "to vehicle": n, ...}
@@ -112,39 +127,42 @@ class LogAnalysis:
     grid: tuple[np.ndarray, float] | None = None  # the last /map: blocked[y, x], resolution
 
 
-def min_clearance(blocked: np.ndarray, resolution: float, points: np.ndarray) -> float | None:
-    """The least distance (m) from any of `points` (east, north) to a blocked cell's square; None if none is."""
-    if not blocked.any() or len(points) == 0:
-        return None
+def clearances(blocked: np.ndarray, resolution: float, points: np.ndarray) -> np.ndarray:
+    """The distance (m) from each of `points` (east, north) to the nearest blocked cell's square: 0 inside
+    one, infinity when no cell is blocked."""
+    out = np.full(len(points), math.inf)
+    if not blocked.any():
+        return out
     h, w = blocked.shape
     cells = np.floor(points / resolution).astype(np.int64)
-    best = math.inf
     # Points share the search of their cell: a window that holds the obstacle nearest the cell's
     # centre, widened by one cell, holds the obstacle nearest any point in the cell.
-    for (cx, cy), group in _groups(cells, points):
+    for (cx, cy), rows in _groups(cells):
         k = 2
         centre = np.array([[(cx + 0.5) * resolution, (cy + 0.5) * resolution]])
         while (d := _nearest_in_window(blocked, resolution, centre, cx, cy, k)) is None and k <= max(h, w):
             k *= 2
         if d is None:
             continue
-        k = max(k, int(d / resolution) + 3)
-        d = _nearest_in_window(blocked, resolution, group, cx, cy, k)
+        k = max(k, int(d[0] / resolution) + 3)
+        d = _nearest_in_window(blocked, resolution, points[rows], cx, cy, k)
         if d is not None:
-            best = min(best, d)
-    return best if math.isfinite(best) else None
+            out[rows] = d
+    return out
 
 
-def _groups(cells: np.ndarray, points: np.ndarray) -> list[tuple[tuple[int, int], np.ndarray]]:
+def _groups(cells: np.ndarray) -> list[tuple[tuple[int, int], np.ndarray]]:
+    """Each distinct cell of `cells` and the rows that fall in it."""
     keys, inverse = np.unique(cells, axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
     order = np.argsort(inverse, kind="stable")
     bounds = np.searchsorted(inverse[order], np.arange(len(keys) + 1))
-    return [((int(keys[i, 0]), int(keys[i, 1])), points[order[bounds[i]:bounds[i + 1]]]) for i in range(len(keys))]
+    return [((int(keys[i, 0]), int(keys[i, 1])), order[bounds[i]:bounds[i + 1]]) for i in range(len(keys))]
 
 
-def _nearest_in_window(blocked: np.ndarray, res: float, points: np.ndarray, cx: int, cy: int, k: int) -> float | None:
-    """The least distance from `points` to a blocked cell within k cells of (cx, cy); None if there is none."""
+def _nearest_in_window(blocked: np.ndarray, res: float, points: np.ndarray, cx: int, cy: int,
+                       k: int) -> np.ndarray | None:
+    """Each point's distance to the nearest blocked cell within k cells of (cx, cy); None if there is none."""
     h, w = blocked.shape
     y0, y1, x0, x1 = max(cy - k, 0), min(cy + k + 1, h), max(cx - k, 0), min(cx + k + 1, w)
     if y0 >= y1 or x0 >= x1:
@@ -156,11 +174,20 @@ def _nearest_in_window(blocked: np.ndarray, res: float, points: np.ndarray, cx: 
     e, n = points[:, :1], points[:, 1:2]
     dx = np.maximum(np.maximum(xs * res - e, e - (xs + 1) * res), 0.0)
     dy = np.maximum(np.maximum(ys * res - n, n - (ys + 1) * res), 0.0)
-    return float(np.sqrt(dx * dx + dy * dy).min())
+    return np.sqrt(dx * dx + dy * dy).min(axis=1)
+
+
+def spells(flags: np.ndarray) -> int:
+    """The runs of consecutive True in `flags`.
+
+    >>> spells(np.array([True, True, False, True, False, False, True]))
+    3
+    """
+    return int(np.count_nonzero(flags[1:] & ~flags[:-1])) + int(len(flags) > 0 and flags[0])
 
 
 # The message types decoded (everything else is only counted), by direction.
-_FROM_VEHICLE = {"GLOBAL_POSITION_INT", "ATTITUDE", "MISSION_ITEM_REACHED", "STATUSTEXT", "MISSION_ACK"}
+_FROM_VEHICLE = {"GLOBAL_POSITION_INT", "GPS_RAW_INT", "ATTITUDE", "MISSION_ITEM_REACHED", "STATUSTEXT", "MISSION_ACK"}
 _TO_VEHICLE = {"MISSION_COUNT", "MISSION_ITEM_INT"}
 _TOPICS = {"/planner/events", "/route", "/obstacles", "/map"}
 
@@ -170,6 +197,8 @@ class _Pass:
 
     def __init__(self) -> None:
         self.positions: list[tuple[int, int, int, int, int]] = []  # time_boot_ms, lat, lon, vx, vy
+        self.gps_raw = False  # a GPS_RAW_INT heard: its fix_type says from when positions hold
+        self.first_fix: int | None = None  # len(positions) at the first GPS_RAW_INT with a 3D fix
         self.attitude: list[tuple[int, float, float]] = []  # time_boot_ms, yaw, yawspeed
         self.reached: list[int] = []
         self.collision_times: list[int] = []
@@ -187,13 +216,18 @@ class _Pass:
 
     def message(self, kind: str, direction: str, data: dict[str, Any], log_time: int, sysid: int = 0) -> None:
         if direction == "from":
-            if kind in ("GLOBAL_POSITION_INT", "ATTITUDE"):
+            if kind in ("GLOBAL_POSITION_INT", "GPS_RAW_INT", "ATTITUDE"):
                 if self.vehicle_sysid is None:
                     self.vehicle_sysid = sysid  # one track: the first vehicle heard, if a log holds several
                 elif sysid != self.vehicle_sysid:
                     return
             if kind == "GLOBAL_POSITION_INT":
                 self.positions.append((data["time_boot_ms"], data["lat"], data["lon"], data["vx"], data["vy"]))
+            elif kind == "GPS_RAW_INT":
+                # File order, not time: GPS_RAW_INT's time_usec is GPS (epoch) time on ArduPilot, boot time elsewhere.
+                self.gps_raw = True
+                if self.first_fix is None and data["fix_type"] >= FIX_3D:
+                    self.first_fix = len(self.positions)
             elif kind == "ATTITUDE":
                 self.attitude.append((data["time_boot_ms"], data["yaw"] or 0.0, data["yawspeed"] or 0.0))
             elif kind == "MISSION_ITEM_REACHED":
@@ -376,6 +410,7 @@ def _finish(p: _Pass, reader: LogReader) -> LogAnalysis:
     a.waypoints_reached = len(p.reached)
     a.plans = sum(e.get("kind") == "plan" for e in p.events)
     a.replans = sum(e.get("kind") == "replan" for e in p.events)
+    a.clearance_events = sum(e.get("kind") == "clearance" for e in p.events)
     a.planning_ms = [float(e["planning_ms"]) for e in p.events if e.get("kind") in ("plan", "replan")]
     a.routes = p.routes
     if p.obstacles:
@@ -388,15 +423,44 @@ def _finish(p: _Pass, reader: LogReader) -> LogAnalysis:
         g = json.loads(p.last_map)
         cells = np.frombuffer(base64.b64decode(g["data"]), dtype=np.uint8)
         a.grid = (cells.reshape(-1, g["column_count"]) > 0, float(g["cell_size"]["x"]))
-    if p.positions:
-        a.track = _track(p, meta)
+    fixed = _fixed(p)
+    a.samples_without_fix = int(len(fixed) - fixed.sum())
+    if fixed.any():
+        a.track = _track(np.array(p.positions, dtype=float)[fixed], p.attitude, meta)
         _motion(a, a.track, p)
         if a.grid is not None:
-            a.min_clearance_m = min_clearance(a.grid[0], a.grid[1], np.column_stack([a.track.east, a.track.north]))
+            _clearance(a, a.track, _vehicle_radius(meta, reader.attachments))
         for t in p.collision_times:
             i = int(np.searchsorted(a.track.t, t / 1000.0, side="right")) - 1
             a.collision_points.append((float(a.track.east[max(i, 0)]), float(a.track.north[max(i, 0)])))
     return a
+
+
+def _clearance(a: LogAnalysis, tr: Track, radius: float | None) -> None:
+    """Least clearance and the spells too close to, or inside, a blocked cell of the last /map."""
+    assert a.grid is not None
+    d = clearances(a.grid[0], a.grid[1], np.column_stack([tr.east, tr.north]))
+    if not np.isfinite(d).any():  # nothing blocked
+        return
+    a.min_clearance_m = float(d.min())
+    a.collision_spells = spells(d == 0.0)
+    if radius is not None:
+        a.clearance_radius_m = radius
+        a.clearance_violations = spells(d < radius)
+
+
+def _vehicle_radius(meta: dict[str, str], attachments: dict[str, bytes]) -> float | None:
+    """`vehicle.radius_m` of the mission the log was recorded with (the recorder attaches its YAML, named by
+    its path), None if the log lacks it: an imported tlog, a later part of a log cut by size, a mission
+    that gives no radius."""
+    name = Path(meta.get("mission", "")).name
+    data = next((d for path, d in attachments.items() if name and Path(path).name == name), None)
+    if data is None:
+        return None
+    try:  # only the one number: the map files a full mission check would open need not exist here
+        return float(yaml.safe_load(data)["vehicle"]["radius_m"])
+    except (yaml.YAMLError, KeyError, TypeError, ValueError):
+        return None
 
 
 def _message_counts(counts: Counter, reader: LogReader) -> dict[str, Counter]:
@@ -411,8 +475,17 @@ def _message_counts(counts: Counter, reader: LogReader) -> dict[str, Counter]:
     return dict(sorted(out.items()))
 
 
-def _track(p: _Pass, meta: dict[str, str]) -> Track:
-    pos = np.array(p.positions, dtype=float)
+def _fixed(p: _Pass) -> np.ndarray:
+    """Which of `p.positions` the track keeps: those from the first valid fix on (see the module's doc)."""
+    pos = np.array(p.positions, dtype=np.int64).reshape(-1, 5)
+    first = 0
+    if p.gps_raw:  # a log without GPS_RAW_INT (an imported tlog may lack it) has only lat = lon = 0 to go by
+        first = p.first_fix if p.first_fix is not None else len(pos)
+    return (np.arange(len(pos)) >= first) & ((pos[:, 1] != 0) | (pos[:, 2] != 0))
+
+
+def _track(pos: np.ndarray, attitude: list[tuple[int, float, float]], meta: dict[str, str]) -> Track:
+    """The track of `pos` (rows of time_boot_ms, lat, lon, vx, vy: GLOBAL_POSITION_INT's units), not empty."""
     lat, lon = pos[:, 1] / 1e7, pos[:, 2] / 1e7
     if "origin" in meta:
         o_lat, o_lon, o_alt = (float(v) for v in meta["origin"].split(","))
@@ -422,8 +495,8 @@ def _track(p: _Pass, meta: dict[str, str]) -> Track:
     east, north = geo_to_enu_arrays(origin, lat, lon)
     speed = np.hypot(pos[:, 3], pos[:, 4]) / 100.0
     t = pos[:, 0] / 1000.0
-    if p.attitude:
-        att = np.array(p.attitude, dtype=float)
+    if attitude:
+        att = np.array(attitude, dtype=float)
         heading = np.degrees(np.interp(t, att[:, 0] / 1000.0, np.unwrap(att[:, 1]))) % 360.0
     else:
         heading = np.degrees(np.arctan2(pos[:, 4], pos[:, 3])) % 360.0

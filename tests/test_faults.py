@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 from conftest import MISSIONS
@@ -74,6 +75,13 @@ def test_planner_killed_the_stub_holds_or_carries_on_as_fs_gcs_enable_says():
                     proc.kill()
 
 
+def _event_kinds(log: Path) -> list[str]:
+    """The planner's event kinds in `log` so far (an MCAP being written reads as one cut short)."""
+    if not log.exists():
+        return []
+    return [json.loads(m.data)["kind"] for ch, m in LogReader(log).messages() if ch.topic == "/planner/events"]
+
+
 def _stub(port: int) -> subprocess.Popen[str]:
     return subprocess.Popen([sys.executable, "-m", "sitl_stub", "--mission", str(MISSIONS / "paper_setup1.yaml"),
                              "--connect", f"udpin:127.0.0.1:{port}", "--speedup", "2"],
@@ -89,8 +97,13 @@ def test_stub_killed_and_restarted_mid_mission_the_planner_starts_again_from_the
     stubs = [_stub(port)]
     proc = _run(port, log)
     try:
+        # Killed once the mission is under way: the log (flushed every second) holds the upload, then grows
+        # by a few seconds of driving.
         deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and (not log.exists() or log.stat().st_size < 30_000):
+        while time.monotonic() < deadline and "upload" not in _event_kinds(log):
+            time.sleep(0.2)
+        uploaded = log.stat().st_size
+        while time.monotonic() < deadline and log.stat().st_size < uploaded + 30_000:
             time.sleep(0.2)
         stubs[0].send_signal(signal.SIGKILL)
         stubs[0].wait(timeout=10)
@@ -104,7 +117,7 @@ def test_stub_killed_and_restarted_mid_mission_the_planner_starts_again_from_the
                 p.wait(timeout=10)
     assert proc.returncode == 0, err
     assert "mission re-uploaded, armed, AUTO" in out and "goal reached" in out
-    kinds = [json.loads(m.data)["kind"] for ch, m in LogReader(log).messages() if ch.topic == "/planner/events"]
+    kinds = _event_kinds(log)
     assert "reboot" in kinds and kinds.index("reboot") < len(kinds) - 1 and kinds[-2:] == ["goal", "done"]
 
 

@@ -62,6 +62,7 @@ def test_unreachable_goal_exits_3(tmp_path):
     # The log keeps what happened up to the error, and the error itself.
     (log,) = (tmp_path / "logs").glob("run-*.mcap")
     events = [json.loads(m.data) for ch, m in LogReader(log).messages() if ch.topic == "/planner/events"]
+    events = [e for e in events if e["kind"] != "vehicle_params"]  # what the planner was told of the vehicle
     assert events[0]["kind"] == "plan" and events[-1]["kind"] == "error" and "enclosed" in events[-1]["message"]
 
 
@@ -124,7 +125,7 @@ def test_upload_command_plans_uploads_and_verifies(tmp_path):
                            capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert re.search(r"uploaded 3 items \(\d+ bytes, \d+ retries\) to vehicle 1 in [\d.]+ s, verified", r.stdout)
-    assert "armed, mission started (AUTO)" in r.stdout and sim.armed and sim.mode == AUTO
+    assert "armed, mission started from item 1 (AUTO)" in r.stdout and sim.armed and sim.mode == AUTO
     assert sim.missions.count == 3
     # The log shows the upload as the link carried it, and the verify as a download, not a second upload.
     a = json.loads(subprocess.run([sys.executable, "-m", "rover_planner", "replay", str(log), "--json"],

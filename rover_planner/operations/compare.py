@@ -55,6 +55,7 @@ class CompareRow:
     replans: int = 0
     replan_ms: float = 0.0  # all planning during the drive
     collisions: int = 0
+    violations: int | None = 0  # clearance violation spells (None: the log could not tell)
     goal: bool = False
     error: str = ""
 
@@ -84,6 +85,7 @@ def drive_figures(row: CompareRow, mission: Mission, path: Path, known: str, opt
         s = drive(mission, path, settings, known_setting(known), log, options, show=lambda text: None)
         row.goal = True
         row.replans, row.replan_ms, row.collisions = s.replans, s.planning_ms, s.collisions
+        row.violations = s.clearance_violations
     except PlanningError as e:  # a result, not a failure: the paper's method may dead-end, a goal be walled in
         row.error = str(e)
     finally:
@@ -95,6 +97,7 @@ def drive_figures(row: CompareRow, mission: Mission, path: Path, known: str, opt
     else:  # as far as it got
         row.travel_s, row.replans, row.collisions, row.replan_ms = a.sim_s, a.replans, a.collisions, sum(
             a.planning_ms)
+        row.violations = a.clearance_violations
 
 
 def compare(paths: list[Path], algorithms: list[str], known: str = "none", options: DriveOptions = DriveOptions(),

@@ -26,7 +26,8 @@ _COLUMNS = [
     ("travel s", lambda r: _num(r.travel_s, 1)), ("pivoting s", lambda r: _num(r.pivot_s, 1)),
     ("driven m", lambda r: _num(r.driven_m, 1)), ("turns driven", lambda r: _num(r.driven_turns, 0)),
     ("replans", lambda r: str(r.replans)), ("replan ms", lambda r: _num(r.replan_ms, 1)),
-    ("collisions", lambda r: str(r.collisions)), ("goal", lambda r: "yes" if r.goal else "no"),
+    ("collisions", lambda r: str(r.collisions)), ("violations", lambda r: _num(r.violations, 0)),
+    ("goal", lambda r: "yes" if r.goal else "no"),
 ]
 
 

@@ -490,6 +490,8 @@ class MissionRun:
             recv(self.conn, ["GLOBAL_POSITION_INT", "ATTITUDE"], deadline - self.clock())
 
     def _position(self, msg: Any) -> None:
+        if (msg.lat, msg.lon) == (0, 0):
+            return  # no fix yet: ArduPilot reports lat/lon 0 until its EKF has one (neither pose nor log sample)
         e, n, _ = geo_to_enu(self.mission.origin, GeoPoint(msg.lat / 1e7, msg.lon / 1e7, self.mission.origin.alt))
         rebooted = self.started_s is not None and self.boot_offset_s + msg.time_boot_ms / 1000.0 < self.sim_time_s - 1.0
         if rebooted:  # its clock went back: the vehicle restarted (and lost its mission, maybe its arming)

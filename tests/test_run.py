@@ -90,9 +90,11 @@ def test_a_file_is_not_a_link_and_is_never_opened_or_run(tmp_path):
     assert not (tmp_path / "ran").exists()
 
 
-def test_ctrl_c_holds_the_rover(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_ctrl_c_holds_the_rover_before_the_link_closes(tmp_path, sig):
     # The stub's own mission, 8 m to drive at 1x: the interrupt lands mid-drive, never after the goal (a
     # different mission's route on this world was over in about a second of wall time, and the test raced it).
+    # The HOLD is acknowledged before the planner lets go: the rover is holding the moment the process ends.
     path = tmp_path / "wall.yaml"
     path.write_text(WALL_MISSION)
     with simulator_thread(wall_mission(), speedup=1.0) as sim:
@@ -104,17 +106,15 @@ def test_ctrl_c_holds_the_rover(tmp_path):
             while sim.mode != AUTO and time.monotonic() < deadline:
                 time.sleep(0.1)
             assert sim.mode == AUTO
-            proc.send_signal(signal.SIGINT)
-            _, err = proc.communicate(timeout=30)
-            deadline = time.monotonic() + 10
-            while sim.mode == AUTO and time.monotonic() < deadline:
-                time.sleep(0.1)
+            proc.send_signal(sig)
+            out, err = proc.communicate(timeout=30)
+            mode = sim.mode
         finally:
             if proc.poll() is None:
                 proc.kill()
-        mode = sim.mode
     assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err
-    assert mode == 4  # HOLD
+    assert mode == 4  # HOLD, already
+    assert "vehicle 1 in HOLD (acknowledged)" in out
 
 
 def test_upload_command_plans_uploads_and_verifies(tmp_path):

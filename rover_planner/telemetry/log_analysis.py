@@ -406,7 +406,10 @@ def _finish(p: _Pass, reader: LogReader) -> LogAnalysis:
     a = LogAnalysis(str(reader.path), reader.complete, problem, meta.get("mission", ""))
     a.wall_s = (p.t1 - p.t0) / 1e9 if p.t0 is not None else 0.0
     a.uploads = p.uploads
-    a.collisions = len(p.collision_times)
+    # The planner's own count when it ran (the simulator's reports, the collisions its clearance and stall
+    # watches saw: whatever the autopilot); a log without planner events (a tlog) has the simulator's only.
+    hits = [e for e in p.events if e.get("kind") == "collision" or (e.get("kind") == "clearance" and e.get("inside"))]
+    a.collisions = len(hits) if p.events else len(p.collision_times)
     a.waypoints_reached = len(p.reached)
     a.plans = sum(e.get("kind") == "plan" for e in p.events)
     a.replans = sum(e.get("kind") == "replan" for e in p.events)

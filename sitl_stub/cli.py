@@ -73,6 +73,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--latency", type=_number(0.0, 10_000.0), default=0.0, metavar="MS",
                    help="delay of every packet, ms (0-10000)")
     p.add_argument("--duration", type=_number(0.0, 1e9, lo_open=True), help="stop after this many simulated seconds")
+    p.add_argument("--boot-s", type=_number(0.0, 3600.0), default=2.0, metavar="S",
+                   help="simulated seconds in INITIALISING before HOLD (default 2; 0: none)")
+    p.add_argument("--ready-s", type=_number(0.0, 3600.0), default=5.0, metavar="S",
+                   help="simulated seconds until GPS fix, EKF origin and home; arming waits (default 5; 0: none)")
+    p.add_argument("--frame", choices=("skid", "ackermann"), default="skid",
+                   help="skid: pivots on the spot (default); ackermann: steers, turns no tighter than TURN_RADIUS")
+    p.add_argument("--report-collisions", action="store_true",
+                   help="on a collision send STATUSTEXT 'collision at x,y' and HOLD (default: silent, as a real "
+                        "autopilot knows nothing of it)")
     p.add_argument("--log", metavar="FILE.mcap", help="record every frame sent and received to this MCAP file")
     signing_options(p)
     p.add_argument("--gcs-sysid", type=sysid_list, metavar="ID[,ID...]",
@@ -108,7 +117,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             recorder.close()
         return 2
     sim = Simulator(mission, link, sysid=int(args.sysid), speedup=args.speedup, gcs_sysids=args.gcs_sysid,
-                    lockstep=args.lockstep)
+                    lockstep=args.lockstep, boot_s=args.boot_s, ready_s=args.ready_s, frame=args.frame,
+                    report_collisions=args.report_collisions)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: sim.stop())
     g = mission.world

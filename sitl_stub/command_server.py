@@ -35,8 +35,8 @@ class Controller(Protocol):
 
     def arm(self, armed: bool, force: bool) -> tuple[int, str]: ...
     def set_mode(self, mode: int) -> bool: ...
-    def mission_start(self, first: int) -> int: ...
-    def set_current(self, seq: int) -> bool: ...
+    def mission_start(self, first: int, last: int) -> int: ...
+    def do_set_mission_current(self, seq: int, reset: bool) -> int: ...
     def change_speed(self, speed: float, speed_type: float) -> bool: ...
     def reposition(self, lat: float, lon: float, speed: float, change_mode: bool) -> bool: ...
     def send_message(self, message_id: int, peer: Any) -> bool: ...
@@ -61,8 +61,9 @@ class CommandServer:
             result = self._run(msg.command, [msg.param1, msg.param2, msg.param3, msg.param4, msg.x / 1e7,
                                              msg.y / 1e7, msg.z], peer)
         elif kind == "SET_MODE":
-            # ArduPilot answers SET_MODE with a COMMAND_ACK whose command is the message id (11).
-            result = ACCEPTED if self.vehicle.set_mode(msg.custom_mode) else DENIED
+            # ArduPilot answers SET_MODE with a COMMAND_ACK whose command is the message id (11), and a refused
+            # mode with FAILED (GCS_MAVLINK::_set_mode_common).
+            result = ACCEPTED if self.vehicle.set_mode(msg.custom_mode) else FAILED
             self.send(mavlink.MAVLink_command_ack_message(mavlink.MAVLINK_MSG_ID_SET_MODE, result, 0, 0,
                                                           msg.get_srcSystem(), msg.get_srcComponent()), peer)
             return True
@@ -84,16 +85,16 @@ class CommandServer:
                 return UNSUPPORTED  # as ArduPilot: exactly 1 arms, exactly 0 disarms
             result, why = v.arm(p[0] == 1.0, p[1] == FORCE_ARM_MAGIC)
             if result != ACCEPTED and why:
-                v.statustext(mavlink.MAV_SEVERITY_CRITICAL, f"Arm: {why}")
+                v.statustext(mavlink.MAV_SEVERITY_CRITICAL, why)  # AP_Arming::check_failed: CRITICAL
             return result
         if command == mavlink.MAV_CMD_DO_SET_MODE:
-            return ACCEPTED if v.set_mode(int(p[1])) else DENIED
+            return ACCEPTED if v.set_mode(int(p[1])) else FAILED  # _set_mode_common
         if command == mavlink.MAV_CMD_MISSION_START:
-            return v.mission_start(int(p[0]))
+            return v.mission_start(int(p[0]), int(p[1]) if math.isfinite(p[1]) else 1)
         if command == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
-            return ACCEPTED if v.set_current(int(p[0])) else DENIED
+            return v.do_set_mission_current(int(p[0]), p[1] == 1.0)
         if command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            return ACCEPTED if v.set_mode(RTL) else DENIED
+            return ACCEPTED if v.set_mode(RTL) else FAILED  # GCS_MAVLINK_Rover::handle_command_int_packet
         if command == mavlink.MAV_CMD_DO_CHANGE_SPEED:
             return ACCEPTED if math.isfinite(p[1]) and v.change_speed(p[1], p[0]) else DENIED
         if command == mavlink.MAV_CMD_DO_REPOSITION:

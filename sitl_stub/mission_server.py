@@ -1,10 +1,13 @@
 """The vehicle side of the MAVLink mission protocol, as ArduPilot answers it, but atomic.
 
-Upload: MISSION_COUNT, then the vehicle requests every item (MISSION_REQUEST_INT),
-accepts MISSION_ITEM_INT or legacy MISSION_ITEM, re-requests after 1.5 s of silence
-(5 times, then cancels), ignores duplicates, takes items in any order, and ends with
-MISSION_ACK. Unlike ArduPilot the new mission replaces the old one only when it is
-complete and valid: until then the vehicle keeps flying the old one. Download:
+Upload (libraries/GCS_MAVLink/MissionItemProtocol.cpp): MISSION_COUNT, then the vehicle
+requests every item in order with MISSION_REQUEST (not _INT: queued_request_send), takes
+MISSION_ITEM_INT exactly and legacy MISSION_ITEM converted as ArduPilot converts it
+(float32 degrees times 1e7f, AP_Mission::convert_MISSION_ITEM_to_MISSION_ITEM_INT) with
+its warning, re-requests after 1 s of silence, cancels 8 s after the last item, answers an
+item out of order with INVALID_SEQUENCE (the transfer goes on), and ends with MISSION_ACK
+and "Flight plan received". Unlike ArduPilot the new mission replaces the old one only
+when it is complete and valid: until then the vehicle keeps the old one. Download:
 MISSION_REQUEST_LIST, then MISSION_REQUEST_INT or legacy MISSION_REQUEST per item.
 Item 0 is home (ArduPilot's convention): an uploaded item 0 is stored as given but
 the vehicle's home answers for it. One uploader at a time; others get DENIED.
@@ -16,7 +19,7 @@ Example:
     >>> server.handle(mavlink.MAVLink_mission_count_message(1, 1, 2, 0), "gcs")
     True
     >>> sent[-1].get_type(), sent[-1].seq
-    ('MISSION_REQUEST_INT', 0)
+    ('MISSION_REQUEST', 0)
 """
 
 from __future__ import annotations
@@ -27,12 +30,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 CAPACITY = 2000  # items, home included; more gets MAV_MISSION_NO_SPACE
-RETRY_S = 1.5  # the mission protocol's recommended item timeout
-RETRIES = 10  # re-requests of one item before giving up: 15 s of silence
-REACK_S = 5.0  # an item of a just-finished upload within this long gets its ACK again
+RETRY_S = 1.0  # MissionItemProtocol::update(): wp_recv_timeout_ms = 1000 (+ stream slowdown, 0 here)
+UPLOAD_TIMEOUT_S = 8.0  # MissionItemProtocol.h upload_timeout_ms: cancelled 8 s after the last item
 MISSION = mavlink.MAV_MISSION_TYPE_MISSION
 
 NAV_COMMANDS = {mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH}
@@ -81,22 +84,29 @@ class _Upload:
     count: int
     items: dict[int, Item]
     asked_at: float
-    retries: int = 0
+    received_at: float
 
 
 class MissionServer:
     """Stores the mission and answers transfers; `send(msg, peer)` replies to one peer."""
 
     def __init__(self, send: Callable[[Any, Any], None], home: Callable[[], Item],
-                 clock: Callable[[], float] = time.monotonic, on_change: Callable[[], None] | None = None) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 on_change: Callable[[list[Item]], None] | None = None,
+                 text: Callable[[int, str], None] | None = None) -> None:
         self.send = send
         self.home = home
         self.clock = clock
-        self.on_change = on_change or (lambda: None)
+        self.on_change = on_change or (lambda old: None)  # called with the items replaced
+        self.text = text or (lambda severity, text: None)  # STATUSTEXT to every ground station
         self.items: list[Item] = []  # seq 1..n; seq 0 is always `home()`
         self.upload: _Upload | None = None
-        self.finished: tuple[Any, int, float] | None = None  # (peer, count, time) of the last accepted upload
         self.current = lambda: 0
+        self.max_items = lambda: CAPACITY  # AP_Mission::num_commands_max(): 0 until AP_Mission::init()
+        self.can_clear = lambda: True  # AP_Mission::clear() refuses while the mission runs
+        # MissionItemProtocol's once-per-upload warnings (reset when an upload starts).
+        self.item_warning_sent = False
+        self.request_warning_sent = False
 
     @property
     def count(self) -> int:
@@ -110,9 +120,11 @@ class MissionServer:
         self.send(mavlink.MAVLink_mission_ack_message(0, 0, result, mission_type), peer)
 
     def _request(self, seq: int) -> None:
+        # ArduPilot asks with MISSION_REQUEST, not MISSION_REQUEST_INT (MissionItemProtocol::queued_request_send);
+        # a GCS may answer either item message.
         assert self.upload is not None
         self.upload.asked_at = self.clock()
-        self.send(mavlink.MAVLink_mission_request_int_message(0, 0, seq, MISSION), self.upload.peer)
+        self.send(mavlink.MAVLink_mission_request_message(0, 0, seq, MISSION), self.upload.peer)
 
     def handle(self, msg: Any, peer: Any) -> bool:
         """Answer a mission-protocol message from `peer`; False if it is not one."""
@@ -124,20 +136,25 @@ class MissionServer:
         return True
 
     def tick(self) -> None:
-        """Re-request a missing item after RETRY_S; give up after RETRIES."""
+        """MissionItemProtocol::update(): cancel UPLOAD_TIMEOUT_S after the last item, else re-request the
+        expected item after RETRY_S of silence."""
         up = self.upload
-        if up is None or self.clock() - up.asked_at < RETRY_S:
+        if up is None:
             return
-        up.retries += 1
-        if up.retries > RETRIES:
+        now = self.clock()
+        if now - up.received_at > UPLOAD_TIMEOUT_S:
             self.upload = None
+            # MissionItemProtocol_Waypoints::timeout()
+            self.text(mavlink.MAV_SEVERITY_WARNING, "Mission upload timeout")
             self._ack(up.peer, mavlink.MAV_MISSION_OPERATION_CANCELLED)
             return
-        self._request(self._missing())
+        if now - up.asked_at > RETRY_S:
+            self._request(self._missing())
 
     def _missing(self) -> int:
+        """The item ArduPilot expects next (request_i): it takes items strictly in order."""
         assert self.upload is not None
-        return next(s for s in range(self.upload.count) if s not in self.upload.items)
+        return len(self.upload.items)
 
     def _count(self, msg: Any, peer: Any) -> None:
         mission_type = getattr(msg, "mission_type", MISSION)
@@ -148,65 +165,89 @@ class MissionServer:
         if self.upload is not None and self.upload.peer != peer:
             self._ack(peer, mavlink.MAV_MISSION_DENIED)
             return
-        if msg.count > CAPACITY:
+        if msg.count > self.max_items():
             self.upload = None
             self._ack(peer, mavlink.MAV_MISSION_NO_SPACE)
+            # MissionItemProtocol::handle_mission_count
+            self.text(mavlink.MAV_SEVERITY_WARNING, f"Only {self.max_items()} items are supported")
             return
         if msg.count <= 1:  # nothing but (at most) home: clear the mission
             self.upload = None
             self._commit([])
             self._ack(peer, mavlink.MAV_MISSION_ACCEPTED)
             return
-        self.upload = _Upload(peer, msg.count, {}, self.clock())
+        self.upload = _Upload(peer, msg.count, {}, self.clock(), self.clock())
+        self.item_warning_sent = self.request_warning_sent = False  # init_send_requests()
         self._request(0)
 
     def _item(self, msg: Any, peer: Any) -> None:
+        """GCS_MAVLINK::handle_mission_item, then MissionItemProtocol::handle_mission_item."""
         up = self.upload
         if getattr(msg, "mission_type", MISSION) != MISSION:
             return
-        if up is None or up.peer != peer:
-            done = self.finished
-            if done is not None and done[0] == peer and msg.seq < done[1] and self.clock() - done[2] < REACK_S:
-                self._ack(peer, mavlink.MAV_MISSION_ACCEPTED)  # our final ACK was lost: say it again
-            elif up is None:
-                self._ack(peer, mavlink.MAV_MISSION_ERROR)  # as ArduPilot: an item with no upload going on
+        if msg.get_type() == "MISSION_ITEM" and not self.item_warning_sent:
+            # MissionItemProtocol::send_mission_item_warning: once per upload, even with no upload going on.
+            self.item_warning_sent = True
+            self.text(mavlink.MAV_SEVERITY_WARNING, "got MISSION_ITEM; GCS should send MISSION_ITEM_INT")
+        if up is None:
+            self._ack(peer, mavlink.MAV_MISSION_ERROR)  # "!prot->receiving": also a late copy of the last item
             return
-        if not 0 <= msg.seq < up.count:
-            self.upload = None  # an error ends the transaction (the old mission stays)
+        if msg.seq != self._missing():
+            # Not the requested item (a duplicate, one out of order): NAK'd, and the transfer goes on.
             self._ack(peer, mavlink.MAV_MISSION_INVALID_SEQUENCE)
             return
-        if msg.seq in up.items:
+        if up.peer != peer:
+            self._ack(peer, mavlink.MAV_MISSION_DENIED)
             return
         item, error = _parse_item(msg)
         if error is not None:
-            self.upload = None  # the old mission stays in force
+            self.upload = None  # an error ends the transaction (the stub keeps the old mission)
             self._ack(peer, error)
             return
         up.items[msg.seq] = item
-        up.retries = 0
+        up.received_at = self.clock()
         if len(up.items) == up.count:
             self.upload = None
-            self._commit([up.items[s] for s in range(1, up.count)])
-            self.finished = (peer, up.count, self.clock())
+            old = self.items
+            self.items = [up.items[s] for s in range(1, up.count)]
+            self.text(mavlink.MAV_SEVERITY_INFO, "Flight plan received")  # MissionItemProtocol_Waypoints::complete
             self._ack(peer, mavlink.MAV_MISSION_ACCEPTED)
+            self.on_change(old)
         else:
             self._request(self._missing())
 
     def _commit(self, items: list[Item]) -> None:
-        self.items = items
-        self.on_change()
+        old, self.items = self.items, items
+        self.on_change(old)
 
     def _request_list(self, msg: Any, peer: Any) -> None:
         mission_type = getattr(msg, "mission_type", MISSION)
+        if mission_type == MISSION and self.upload is not None:
+            self._ack(peer, mavlink.MAV_MISSION_DENIED)  # no downloads while someone uploads
+            return
         count = self.count if mission_type == MISSION else 0
         self.send(mavlink.MAVLink_mission_count_message(0, 0, count, mission_type), peer)
 
     def _request_item(self, msg: Any, peer: Any) -> None:
-        if getattr(msg, "mission_type", MISSION) != MISSION or not 0 <= msg.seq < self.count:
-            self._ack(peer, mavlink.MAV_MISSION_INVALID_SEQUENCE, getattr(msg, "mission_type", MISSION))
+        mission_type = getattr(msg, "mission_type", MISSION)
+        if mission_type != MISSION:
+            self._ack(peer, mavlink.MAV_MISSION_INVALID_SEQUENCE, mission_type)
+            return
+        if self.upload is not None:
+            self._ack(peer, mavlink.MAV_MISSION_DENIED)
+            return
+        if msg.seq != 0 and msg.seq >= self.count:
+            # MissionItemProtocol_Waypoints::get_item: "educate the GCS on the actual size", then the error.
+            self.send(mavlink.MAVLink_mission_count_message(0, 0, self.count, MISSION), peer)
+            self._ack(peer, mavlink.MAV_MISSION_ERROR)
             return
         it = self.item(msg.seq)
-        current = int(msg.seq == self.current())
+        # get_item sets current = 1 when `cmd.id == get_current_nav_cmd().index`: ArduPilot compares the
+        # command id with the index (so it is rarely 1); reproduced, since a GCS may rely on either.
+        current = int(it.command == self.current())
+        if msg.get_type() == "MISSION_REQUEST" and not self.request_warning_sent:
+            self.request_warning_sent = True
+            self.text(mavlink.MAV_SEVERITY_WARNING, "got MISSION_REQUEST; use MISSION_REQUEST_INT!")
         if msg.get_type() == "MISSION_REQUEST_INT":
             self.send(mavlink.MAVLink_mission_item_int_message(
                 0, 0, it.seq, it.frame, it.command, current, it.autocontinue,
@@ -219,10 +260,10 @@ class MissionServer:
     def _clear(self, msg: Any, peer: Any) -> None:
         mission_type = getattr(msg, "mission_type", MISSION)
         if mission_type == MISSION:
-            if self.upload is not None and self.upload.peer != peer:
-                self._ack(peer, mavlink.MAV_MISSION_DENIED)
+            if self.upload is not None or not self.can_clear():
+                # handle_mission_clear_all: refused while receiving, and AP_Mission::clear() while running
+                self._ack(peer, mavlink.MAV_MISSION_ERROR)
                 return
-            self.upload = None
             self._commit([])
         self._ack(peer, mavlink.MAV_MISSION_ACCEPTED, mission_type)
 
@@ -239,11 +280,14 @@ def _parse_item(msg: Any) -> tuple[Item | None, int | None]:
     if msg.command not in SUPPORTED_COMMANDS:
         return None, mavlink.MAV_MISSION_UNSUPPORTED
     if msg.get_type() == "MISSION_ITEM":
-        if not (math.isfinite(msg.x) and -90 <= msg.x <= 90):
+        # AP_Mission::convert_MISSION_ITEM_to_MISSION_ITEM_INT: check_lat/check_lng on the float32, then
+        # `packet.x * 1.0e7f` in float32, truncated into the int32 (so a float item loses what float32 loses).
+        lat, lon = np.float32(msg.x), np.float32(msg.y)
+        if not abs(lat) <= 90:
             return None, mavlink.MAV_MISSION_INVALID_PARAM5_X
-        if not (math.isfinite(msg.y) and -180 <= msg.y <= 180):
+        if not abs(lon) <= 180:
             return None, mavlink.MAV_MISSION_INVALID_PARAM6_Y
-        x, y = round(msg.x * 1e7), round(msg.y * 1e7)
+        x, y = int(lat * np.float32(1e7)), int(lon * np.float32(1e7))
     else:
         x, y = msg.x, msg.y
     needs_position = msg.command == mavlink.MAV_CMD_NAV_WAYPOINT

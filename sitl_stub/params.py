@@ -40,7 +40,16 @@ DEFAULTS: dict[str, tuple[float, int, tuple[float, float]]] = {
     "SYSID_THISMAV": (1.0, INT8, (1.0, 255.0)),
     "SIM_LIDAR_RANGE": (8.0, REAL32, (0.1, 100.0)),
     "SIM_FOOTPRINT": (0.0, REAL32, (0.0, 10.0)),  # vehicle radius, metres
+    # Rover/Parameters.cpp TURN_RADIUS (0.9 m): the tightest circle an Ackermann rover can drive.
+    "TURN_RADIUS": (0.9, REAL32, (0.1, 100.0)),
+    # The steering output, as ArduPilot knows the frame: 73/74 ThrottleLeft/ThrottleRight is skid steering,
+    # 26/70 GroundSteering/Throttle is Ackermann (SRV_Channel functions; Rover's SITL rover.parm defaults).
+    "SERVO1_FUNCTION": (73.0, INT16, (0.0, 200.0)),
+    "SERVO3_FUNCTION": (74.0, INT16, (0.0, 200.0)),
 }
+SKID = (73.0, 74.0)
+ACKERMANN = (26.0, 70.0)
+FRAMES = {"skid": SKID, "ackermann": ACKERMANN}
 
 
 @dataclass
@@ -54,7 +63,7 @@ class Params:
         return cls({name: spec[0] for name, spec in DEFAULTS.items()})
 
     @classmethod
-    def for_mission(cls, mission: Mission, sysid: int) -> Params:
+    def for_mission(cls, mission: Mission, sysid: int, frame: str = "skid") -> Params:
         """Defaults overridden by the mission's vehicle settings (which name the same things)."""
         p = cls.defaults()
         v = mission.vehicle
@@ -63,8 +72,14 @@ class Params:
             WP_PIVOT_RATE=v.pivot_rate_deg_s, WP_PIVOT_ANGLE=v.pivot_angle_deg, WP_PIVOT_DELAY=v.pivot_delay_s,
             WP_RADIUS=v.acceptance_radius_m(mission.grid.resolution),
             SIM_FOOTPRINT=v.radius_m, SYSID_THISMAV=float(sysid),
+            SERVO1_FUNCTION=FRAMES[frame][0], SERVO3_FUNCTION=FRAMES[frame][1],
         )
         return p
+
+    @property
+    def skid_steering(self) -> bool:
+        """As AP_MotorsUGV::have_skid_steering(): both ThrottleLeft and ThrottleRight are assigned."""
+        return (self.values["SERVO1_FUNCTION"], self.values["SERVO3_FUNCTION"]) == SKID
 
     def __getitem__(self, name: str) -> float:
         return self.values[name]

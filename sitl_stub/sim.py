@@ -27,15 +27,20 @@ from rover_planner.mission.geo import GeoPoint, enu_to_geo, geo_to_enu
 from rover_planner.mission.schema import Mission
 from sitl_stub.command_server import ACCEPTED, DENIED, FAILED, CommandServer
 from sitl_stub.link import Link
-from sitl_stub.mission_server import NAV_COMMANDS, Item, MissionServer, home_item
+from sitl_stub.mission_server import CAPACITY, NAV_COMMANDS, Item, MissionServer, home_item
 from sitl_stub.param_server import ParamServer
 from sitl_stub.params import Params
 from sitl_stub.telemetry import Schedule
 from sitl_stub.vehicle import Leg, VehicleState, bearing, leg_progress, step, wrap180
 from sitl_stub.world import World
 
-MANUAL, HOLD, AUTO, RTL, GUIDED = 0, 4, 10, 11, 15
+MANUAL, HOLD, AUTO, RTL, GUIDED, INITIALISING = 0, 4, 10, 11, 15, 16
 MODES = {MANUAL: "MANUAL", HOLD: "HOLD", AUTO: "AUTO", RTL: "RTL", GUIDED: "GUIDED"}
+POSITION_MODES = {AUTO, RTL, GUIDED}  # Rover modes whose requires_position() is true
+# AP_Mission's mission_state
+STOPPED, RUNNING, COMPLETE = "stopped", "running", "complete"
+BOOT_S = 2.0  # simulated seconds in INITIALISING (Rover's init_ardupilot)
+READY_S = 5.0  # simulated seconds until the EKF has GPS, an origin and home
 RATE_HZ = LOOP_HZ  # ArduPilot Rover's loop; lock-step grants count in its ticks
 LIDAR_SECTORS = 72  # 5 degrees each, as OBSTACLE_DISTANCE carries them
 # One ray along each sector's centre line: the distance then belongs to the sector's own angle,
@@ -67,7 +72,11 @@ class Simulator:
     """An ArduPilot-Rover-like vehicle on `link`, driving in `mission.world`."""
 
     def __init__(self, mission: Mission, link: Link, *, sysid: int = 1, speedup: float = 1.0,
-                 gcs_sysids: frozenset[int] | None = None, lockstep: bool = False) -> None:
+                 gcs_sysids: frozenset[int] | None = None, lockstep: bool = False, boot_s: float = BOOT_S,
+                 ready_s: float = READY_S, frame: str = "skid", report_collisions: bool = False) -> None:
+        self.boot_s = boot_s
+        self.ready_s = max(ready_s, boot_s)  # the EKF cannot be ready before the autopilot has booted
+        self.report_collisions = report_collisions
         self.link = link
         self.lockstep = lockstep
         self.tick = 0  # loop ticks run (lock-step grants count in them)
@@ -88,10 +97,12 @@ class Simulator:
                                     mission.start_heading or 0.0)
         home = enu_to_geo(mission.origin, self.vehicle.x, self.vehicle.y)
         self.home = GeoPoint(home.lat, home.lon, mission.origin.alt)
-        self.params = Params.for_mission(mission, sysid)
+        self.params = Params.for_mission(mission, sysid, frame)
         self.missions = MissionServer(self.reply, lambda: home_item(self.home.lat, self.home.lon, self.home.alt),
-                                      clock=self.clock, on_change=self._mission_changed)
+                                      clock=self.clock, on_change=self._mission_changed, text=self.statustext)
         self.missions.current = lambda: self.current
+        self.missions.max_items = lambda: 0 if self.booting else CAPACITY
+        self.missions.can_clear = lambda: self.mission_state != RUNNING
         self.param_server = ParamServer(self.params, self.reply)
         self.commands = CommandServer(self, self.reply)
         self.schedule = Schedule()
@@ -100,16 +111,23 @@ class Simulator:
         offsets = (np.arange(LIDAR_RAYS_PER_SECTOR) + 0.5) / LIDAR_RAYS_PER_SECTOR * 2 * half - half
         self.lidar_angles = (lidar[:, None] + offsets[None, :]).ravel()
         self.t = 0.0
-        self.mode = HOLD
+        self.mode = INITIALISING if boot_s > 0 else HOLD
+        self.ready = self.ready_s <= 0  # EKF using GPS, origin and home set
         self.armed = False
-        self.current = 0  # mission item being executed; 0 = none
+        # AP_Mission's state: _nav_cmd.index (0 = none), whether that command is loaded, a copy of it (the
+        # vehicle drives to the copy: a new upload changes it only when the command is restarted), the state.
+        self.current = 0
+        self.nav_loaded = False
+        self.nav_item: Item | None = None
+        self.mission_state = STOPPED
+        self.waiting_to_start = False  # ModeAuto: entered, the mission starts on the next update
+        self.reached_wp = False  # ModeAuto::previously_reached_wp
         self.leg_origin = (self.vehicle.x, self.vehicle.y)
         self.hold_until: float | None = None
         self.speed_override: float | None = None
         self.guided: tuple[float, float] | None = None
         self.collisions = 0
         self.rtl_done = False
-        self.mission_complete = False
         self.reached: list[int] = []
         self.requested: list[tuple[str, Requester]] = []  # REQUEST_MESSAGE answers, sent after the ACK
         self.stopped = False
@@ -129,6 +147,14 @@ class Simulator:
             self.link.send(msg, to.address)
         else:
             self.link.send(msg)
+
+    @property
+    def booting(self) -> bool:
+        return self.mode == INITIALISING
+
+    @property
+    def mission_complete(self) -> bool:
+        return self.mission_state == COMPLETE
 
     def statustext(self, severity: int, text: str) -> None:
         self.reply(mavlink.MAVLink_statustext_message(severity, text.encode()[:50]), None)
@@ -235,8 +261,7 @@ class Simulator:
             self.ignored[who.sysid] = self.ignored.get(who.sysid, 0) + 1
             return
         if kind == "MISSION_SET_CURRENT":
-            if self.set_current(msg.seq):
-                self._send_mission_current(None)
+            self.set_current(msg.seq)
         elif kind == "FILE_TRANSFER_PROTOCOL":
             self._refuse_ftp(msg, who)
         elif not (self.missions.handle(msg, who) or self.param_server.handle(msg, who)):
@@ -245,16 +270,20 @@ class Simulator:
     def step(self, dt: float) -> None:
         """Advance the simulation by `dt` seconds: drive, check collisions, send what is due."""
         self.t += dt
+        self._boot()
         v = self.vehicle
         before = (v.x, v.y, v.heading)
         self._drive(dt)
         if (v.x, v.y) != before[:2] and self._path_collides(before[0], before[1], v.x, v.y):
-            # The rover stops at the last free pose: it never passes through an obstacle.
+            # The world stops the rover at the last free pose: it never passes through an obstacle. The
+            # autopilot has no idea it hit something (ArduPilot has no collision sensor): by default it says
+            # nothing and keeps its mode; --report-collisions restores the stub's own report and HOLD.
             v.x, v.y, v.heading = before
             v.speed = v.turn_rate = 0.0
             self.collisions += 1
-            self.mode = HOLD
-            self.statustext(mavlink.MAV_SEVERITY_CRITICAL, f"collision at {v.x:.2f},{v.y:.2f}")
+            if self.report_collisions:
+                self._set_mode(HOLD)
+                self.statustext(mavlink.MAV_SEVERITY_CRITICAL, f"collision at {v.x:.2f},{v.y:.2f}")
         for name, who in self.requested:
             self._stream(name, who)
         self.requested.clear()
@@ -262,6 +291,17 @@ class Simulator:
             self._stream(name)
         self.missions.tick()
         self.param_server.tick()
+
+    def _boot(self) -> None:
+        """INITIALISING for `boot_s`, then HOLD; at `ready_s` the EKF has GPS and home is set."""
+        if self.booting and self.t >= self.boot_s:
+            self._set_mode(HOLD)
+        if not self.ready and self.t >= self.ready_s:
+            self.ready = True
+            # AP_NavEKF3_Control.cpp: the core announces its GPS aiding; then home is set and sent to all.
+            self.statustext(mavlink.MAV_SEVERITY_INFO, "EKF3 IMU0 is using GPS")
+            self._stream("GPS_RAW_INT")
+            self._stream("HOME_POSITION")
 
     def _path_collides(self, x0: float, y0: float, x1: float, y1: float) -> bool:
         """Whether the footprint touches an obstacle anywhere on the step from (x0, y0) to (x1, y1):
@@ -306,122 +346,258 @@ class Simulator:
             step(v, None, self.params, dt)
 
     def _auto(self, dt: float) -> None:
+        """ModeAuto::update(): start or resume the mission once there is an origin, watch for a changed
+        mission, then AP_Mission::update() (verify the loaded command, advance) and drive."""
         v = self.vehicle
+        if self.waiting_to_start:
+            if self.ready:  # "don't start the mission until we have an origin"
+                self.waiting_to_start = False
+                self._resume()  # start_or_resume() with MIS_RESTART 0
+            step(v, None, self.params, dt)
+            return
+        if self.mission_state != RUNNING or self.missions.count <= 1 or not self.nav_loaded:
+            if self.mission_state == RUNNING and self.missions.count > 1 and not self._advance():
+                self._complete()
+            step(v, None, self.params, dt)  # SubMode::Stop
+            return
+        item = self.nav_item
+        assert item is not None
         if self.hold_until is not None:
             step(v, None, self.params, dt)
-            if self.t < self.hold_until:
-                return
-            self.hold_until = None
-            self._advance()
+            if self.t >= self.hold_until:
+                self.hold_until = None
+                self._verified()
             return
-        if not 1 <= self.current < self.missions.count:
-            step(v, None, self.params, dt)
-            return
-        item = self.missions.item(self.current)
-        if item.command == mavlink.MAV_CMD_DO_CHANGE_SPEED:
-            if item.param2 > 0:
-                self.speed_override = item.param2
-            self._advance()
-            return
-        target = self._home_local if item.command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH else self._local(item)
+        target = self._home_local if item.command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH else self._target(item)
         leg = Leg(self.leg_origin, target, self._stops_at(self.current, target))
-        if step(v, leg, self.params, dt, self.speed_override):
-            self.reached.append(self.current)
-            self.reply(mavlink.MAVLink_mission_item_reached_message(self.current), None)
-            self.leg_origin = target
-            if item.command == mavlink.MAV_CMD_NAV_WAYPOINT and item.param1 > 0:
-                self.hold_until = self.t + item.param1
-            else:
-                self._advance()
+        if not step(v, leg, self.params, dt, self.speed_override):
+            return
+        self.leg_origin = target
+        if item.command == mavlink.MAV_CMD_NAV_WAYPOINT and not self.reached_wp:
+            # ModeAuto::verify_nav_wp: the first time the waypoint is reached
+            self.reached_wp = True
+            hold = int(item.param1) if item.param1 > 0 else 0  # p1 is stored as a uint16 of seconds
+            if hold:
+                self.statustext(mavlink.MAV_SEVERITY_INFO, f"Reached waypoint #{item.seq}. Loiter for {hold} seconds")
+                self.hold_until = self.t + hold
+                return
+            self.statustext(mavlink.MAV_SEVERITY_INFO, f"Reached waypoint #{item.seq}")
+        self._verified()
+
+    def _verified(self) -> None:
+        """The loaded navigation command is done (verify_command_callback): report it, advance or complete."""
+        self.reached.append(self.current)
+        self.reply(mavlink.MAVLink_mission_item_reached_message(self.current), None)
+        self.nav_loaded = False
+        if not self._advance():
+            self._complete()
+
+    def _target(self, item: Item) -> tuple[float, float]:
+        """Where a (copied) navigation command goes, in metres: from the copy, not from storage."""
+        e, n, _ = geo_to_enu(self.origin, GeoPoint(item.lat, item.lon, self.origin.alt))
+        return e, n
 
     def _stops_at(self, seq: int, target: tuple[float, float]) -> bool:
-        """Whether to arrive stopped: at the last item, or before a turn sharp enough to pivot."""
+        """Whether to arrive stopped: at the last item, or (skid steering) before a turn sharp enough to pivot."""
         nxt = next((self.missions.item(s) for s in range(seq + 1, self.missions.count)
                     if self.missions.item(s).command in NAV_COMMANDS), None)
         if nxt is None or nxt.command != mavlink.MAV_CMD_NAV_WAYPOINT:
             return True
+        if not self.params.skid_steering:
+            return False  # an Ackermann rover cannot pivot: it drives through the corner
         nx, ny = self._local(nxt)
         turn = wrap180(bearing(nx - target[0], ny - target[1])
                        - bearing(target[0] - self.leg_origin[0], target[1] - self.leg_origin[1]))
         return abs(turn) > self.params["WP_PIVOT_ANGLE"]
 
-    def _advance(self) -> None:
-        if self.current + 1 >= self.missions.count:
-            self.mission_complete = True
-            self._set_mode(HOLD)
-            self.statustext(mavlink.MAV_SEVERITY_INFO, "Mission complete, changing mode to HOLD")
-        else:
-            self.current += 1
+    # --- AP_Mission, as far as the stub's commands go -----------------------------------------
+
+    def _reset(self) -> None:
+        """AP_Mission::reset(): back to before the first command (the state stays)."""
+        self.current = 0
+        self.nav_loaded = False
+        self.nav_item = None
+        self.hold_until = None
+
+    def _start(self) -> None:
+        """AP_Mission::start(): running, from the first command."""
+        self.mission_state = RUNNING
+        self._reset()
+        if not self._advance():
+            self._complete()
+
+    def _resume(self) -> None:
+        """AP_Mission::resume(): a complete mission starts again; a stopped one goes on at its current command,
+        re-read from storage (the item now at that index: the old index into a new mission)."""
+        if self.mission_state == COMPLETE:
+            self._start()
+            return
+        if self.mission_state == STOPPED:
+            self.mission_state = RUNNING
+            if self.current == 0:
+                self._start()
+                return
+        if not 1 <= self.current < self.missions.count:
+            self._start()  # "illogical to ever resume flying to a command that has been excluded"
+            return
+        self.nav_item = self.missions.item(self.current)
+        if self.nav_loaded:
+            self._set_current_cmd(self.current)
         self._send_mission_current(None)
 
-    def _mission_changed(self) -> None:
-        """A new mission is in force: start it from item 1 where the rover is now."""
-        self._local_cache.clear()
-        self.current = 1 if self.missions.count > 1 else 0
-        self.leg_origin = (self.vehicle.x, self.vehicle.y)
+    def _advance(self, start: int = 0) -> bool:
+        """AP_Mission::advance_current_nav_cmd(): start the do-commands on the way and the next navigation
+        command from `start` (default: after the current one); False at the end of the mission."""
+        index = start or (1 if self.current == 0 else self.current + 1)
+        while index < self.missions.count:
+            item = self.missions.item(index)
+            self.statustext(mavlink.MAV_SEVERITY_INFO, f"Mission: {index} {_TYPE.get(item.command, 'Unknown')}")
+            if item.command in NAV_COMMANDS:
+                self.current, self.nav_item, self.nav_loaded = index, item, True
+                self.reached_wp = False
+                self.hold_until = None
+                if item.command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+                    self.rtl_done = False
+                self._send_mission_current(None)
+                return True
+            if item.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and item.param2 > 0:
+                self.speed_override = item.param2
+            # A do-command verifies at once (ModeAuto::verify_command) and is reported like any other.
+            self.reply(mavlink.MAVLink_mission_item_reached_message(index), None)
+            index += 1
+        return False
+
+    def _complete(self) -> None:
+        """AP_Mission::complete() and ModeAuto::exit_mission(): the rover stops and STAYS IN AUTO (MIS_DONE_BEHAVE
+        0); the current index stays at the last command, so AUTO selected again while in AUTO does nothing."""
+        self.mission_state = COMPLETE
+        self.nav_loaded = False
+        self.statustext(mavlink.MAV_SEVERITY_NOTICE, "Mission Complete")
+        self._send_mission_current(None)
+
+    def _set_current_cmd(self, index: int) -> bool:
+        """AP_Mission::set_current_cmd(index)."""
+        if index >= self.missions.count or self.missions.count == 1:
+            return False
+        self.nav_loaded = False
         self.hold_until = None
-        self.mission_complete = False
-        if self.mode == AUTO and self.current == 0:
-            self._set_mode(HOLD)
+        if index == 0:
+            index = 1  # "the user wants to completely restart the mission"
+        if self.mission_state != RUNNING:
+            # Stopped or complete: point at the next navigation command and stop, so a resume begins there.
+            nav = next((s for s in range(index, self.missions.count)
+                        if self.missions.item(s).command in NAV_COMMANDS), None)
+            if nav is None:
+                self.current = 0
+                return False
+            self.current, self.nav_item, self.nav_loaded = nav, self.missions.item(nav), True
+            self.reached_wp = False
+            self.mission_state = STOPPED
+            return True
+        self.leg_origin = (self.vehicle.x, self.vehicle.y)
+        if not self._advance(index):
+            self._complete()
+            return False
+        return True
+
+    def _mission_changed(self, old: list[Item]) -> None:
+        """A new mission is stored. AP_Mission keeps its current index and state (truncate/replace touch
+        neither); only a RUNNING mission in AUTO notices, through AP_Mission_ChangeDetector (the next few
+        navigation commands from the current one changed), and restarts the current index of the new mission
+        (ModeAuto::update, AP_Mission::restart_current_nav_cmd)."""
+        self._local_cache.clear()
+        running = self.mode == AUTO and not self.waiting_to_start and self.mission_state == RUNNING
+        if running and _upcoming(old, self.current) != _upcoming(self.missions.items, self.current):
+            if 1 <= self.current < self.missions.count and self._set_current_cmd(self.current):
+                self.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Auto mission changed, restarted command")
+            else:
+                self.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Auto mission changed but failed to restart command")
         self._send_mission_current(None)
 
     # --- the controller the command server drives ------------------------------------------
 
     def _set_mode(self, mode: int) -> None:
         if mode != self.mode:
+            if self.mode == AUTO and self.mission_state == RUNNING:
+                self.mission_state = STOPPED  # ModeAuto::_exit()
             self.mode = mode
             self.leg_origin = (self.vehicle.x, self.vehicle.y)
             self.speed_override = None  # as ArduPilot: entering a mode starts from WP_SPEED
             if mode != GUIDED:
                 self.guided = None
+            if mode == AUTO:
+                self.waiting_to_start = True  # ModeAuto::_enter()
             self._stream("HEARTBEAT")
 
     def set_mode(self, mode: int) -> bool:
+        """Rover::set_mode(): the same mode is a success that changes nothing; entering can fail."""
         if mode not in MODES:
             return False
-        if mode == AUTO:
-            if self.missions.count <= 1:
-                self.statustext(mavlink.MAV_SEVERITY_WARNING, "AUTO: no mission")
-                return False
-            if self.mission_complete or not 1 <= self.current < self.missions.count:
-                # As AP_Mission::resume(): a finished mission starts again from the first item.
-                self.current = 1
-                self.mission_complete = False
-                self._send_mission_current(None)
+        if mode == self.mode:
+            return True  # "don't switch modes if we are already in the correct mode"
+        failed = self.booting  # INITIALISING: the stub refuses every change until the boot is over
+        if not failed and mode in POSITION_MODES and self.armed and not self.ready:
+            failed = True  # Mode::enter(): armed, requires_position() and no position estimate
+        if not failed and mode == AUTO and self.missions.count <= 1:
+            self.statustext(mavlink.MAV_SEVERITY_NOTICE, "No Mission. Can't set AUTO.")  # ModeAuto::_enter
+            failed = True
+        if failed:
+            self.statustext(mavlink.MAV_SEVERITY_WARNING, "Flight mode change failed")
+            return False
         if mode == RTL:
             self.rtl_done = False
         self._set_mode(mode)
         return True
 
     def arm(self, armed: bool, force: bool) -> tuple[int, str]:
-        if armed and not force and self.world.collides(self.vehicle.x, self.vehicle.y, self.params["SIM_FOOTPRINT"]):
-            return FAILED, "vehicle is touching an obstacle"
+        """GCS_MAVLINK::handle_command_component_arm_disarm and AP_Arming_Rover: the same state is ACCEPTED;
+        a refusal is FAILED with check_failed()'s "PreArm: " text."""
+        if armed == self.armed:
+            return ACCEPTED, ""
+        if armed and not force:
+            if self.booting:
+                return FAILED, "PreArm: Mode not armable"  # AP_Arming_Rover::mode_checks
+            if not self.ready:
+                return FAILED, "PreArm: Need Position Estimate"  # AP_Arming_Rover::gps_checks
+            if self.world.collides(self.vehicle.x, self.vehicle.y, self.params["SIM_FOOTPRINT"]):
+                return FAILED, "Arm: vehicle is touching an obstacle"  # the stub's own check
         self.armed = armed
+        if armed:
+            self.statustext(mavlink.MAV_SEVERITY_INFO, "Throttle armed")
+        else:
+            if self.mode != AUTO:
+                self._reset()  # AP_Arming_Rover::disarm: "reset the mission on disarm if we are not in auto"
+            self.statustext(mavlink.MAV_SEVERITY_INFO, "Throttle disarmed")
         self._stream("HEARTBEAT")
         return ACCEPTED, ""
 
-    def mission_start(self, first: int) -> int:
-        if first != 0:
-            return DENIED  # as ArduPilot Rover: partial missions are not supported
-        if self.missions.count <= 1:
-            return FAILED
-        self.current = 1
-        self.mission_complete = False
-        self.leg_origin = (self.vehicle.x, self.vehicle.y)
-        self._set_mode(AUTO)
-        self._send_mission_current(None)
-        return ACCEPTED
+    def mission_start(self, first: int, last: int = 0) -> int:
+        """GCS_MAVLINK_Rover MAV_CMD_MISSION_START: first/last items unsupported, else set_mode(AUTO) (which
+        is a no-op in AUTO: it neither restarts nor resumes)."""
+        if first != 0 or last != 0:
+            return DENIED
+        return ACCEPTED if self.set_mode(AUTO) else FAILED
 
     def set_current(self, seq: int) -> bool:
+        """MISSION_SET_CURRENT (GCS_MAVLINK::handle_mission_set_current): no answer on failure."""
+        ok = self._set_current_cmd(seq)
+        if ok:
+            # "Some GCSs use the fact we return exactly the same mission sequence number": seq, not current.
+            self.reply(self._mission_current(seq), None)
+        return ok
+
+    def do_set_mission_current(self, seq: int, reset: bool) -> int:
+        """GCS_MAVLINK::handle_command_do_set_mission_current: param2 = 1 resets the mission and resumes it."""
         if not 0 <= seq < self.missions.count:
-            self.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mission: no item {seq}")
-            return False
-        self.current = max(seq, 1) if self.missions.count > 1 else 0
-        self.leg_origin = (self.vehicle.x, self.vehicle.y)
-        self.hold_until = None
-        self.mission_complete = False
+            return DENIED  # !is_valid_index
+        if reset:
+            self._reset()
+        if not self._set_current_cmd(seq):
+            return FAILED
+        if reset:
+            self._resume()
         self._send_mission_current(None)
-        return True
+        return ACCEPTED
 
     def change_speed(self, speed: float, speed_type: float = 1.0) -> bool:
         if speed_type not in (0.0, 1.0):  # airspeed or ground speed; climb/descent rates mean nothing here
@@ -464,17 +640,16 @@ class Simulator:
 
     # --- telemetry -------------------------------------------------------------------------
 
-    def _mission_current(self) -> Any:
-        items = self.missions.count - 1
-        if items == 0:
+    def _mission_current(self, seq: int | None = None) -> Any:
+        """GCS_MAVLINK::send_mission_current: the current nav index, the items without home, mission_state
+        from AP_Mission's state (there is no PAUSED), mission_mode 1 in AUTO."""
+        if self.missions.count <= 1:
             state = mavlink.MISSION_STATE_NO_MISSION
-        elif self.mission_complete:
-            state = mavlink.MISSION_STATE_COMPLETE
-        elif self.mode == AUTO:
-            state = mavlink.MISSION_STATE_ACTIVE
         else:
-            state = mavlink.MISSION_STATE_NOT_STARTED if self.current <= 1 else mavlink.MISSION_STATE_PAUSED
-        return mavlink.MAVLink_mission_current_message(self.current, items if items else 65535, state, 0)
+            state = {STOPPED: mavlink.MISSION_STATE_NOT_STARTED, RUNNING: mavlink.MISSION_STATE_ACTIVE,
+                     COMPLETE: mavlink.MISSION_STATE_COMPLETE}[self.mission_state]
+        return mavlink.MAVLink_mission_current_message(self.current if seq is None else seq,
+                                                       self.missions.count - 1, state, int(self.mode == AUTO))
 
     def _send_mission_current(self, to: Requester | None) -> None:
         self.reply(self._mission_current(), to)
@@ -483,7 +658,7 @@ class Simulator:
         # What the stub really does: MISSION_ITEM_INT and MISSION_ITEM, COMMAND_INT, MAVLink 2.
         capabilities = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
                         | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
-        version = (4 << 24) | (5 << 16) | (0 << 8) | mavlink.FIRMWARE_VERSION_TYPE_OFFICIAL
+        version = (4 << 24) | (7 << 16) | (0 << 8) | mavlink.FIRMWARE_VERSION_TYPE_DEV  # V4.7.0-dev
         return mavlink.MAVLink_autopilot_version_message(capabilities, version, 0, 0, 0, [0] * 8, [0] * 8,
                                                          [0] * 8, 0, 0, self.sysid, [0] * 18)
 
@@ -501,16 +676,25 @@ class Simulator:
         vn, ve = v.speed * math.cos(math.radians(v.heading)), v.speed * math.sin(math.radians(v.heading))
         if name == "HEARTBEAT":
             base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
-            status = mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY
+            # GCS_MAVLINK_Rover::vehicle_system_status: by mode, not by arming
+            status = (mavlink.MAV_STATE_CALIBRATING if self.booting else
+                      mavlink.MAV_STATE_STANDBY if self.mode == HOLD else mavlink.MAV_STATE_ACTIVE)
             return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GROUND_ROVER, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                                                      base, self.mode, status, 3)
+        if not self.ready and name in ("LOCAL_POSITION_NED", "NAV_CONTROLLER_OUTPUT", "HOME_POSITION"):
+            return None  # no EKF origin and no home yet: ArduPilot sends none of these
+        if self.booting and name == "SYS_STATUS":
+            return None  # "if (!gcs().vehicle_initialised()) return;"
+        if not self.ready and name in ("GPS_RAW_INT", "GLOBAL_POSITION_INT"):
+            lat = lon = 0  # no fix, no position estimate
         if name == "SYS_STATUS":
             # GEOFENCE reported healthy: MAVProxy reads a missing bit as a fence breach.
             sensors = (mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
                        | mavlink.MAV_SYS_STATUS_GEOFENCE)
             return mavlink.MAVLink_sys_status_message(sensors, sensors, sensors, 100, 12600, -1, 100, 0, 0, 0, 0, 0, 0)
         if name == "GPS_RAW_INT":
-            return mavlink.MAVLink_gps_raw_int_message(usec, 3, lat, lon, alt_mm, 100, 100, round(v.speed * 100),
+            fix = mavlink.GPS_FIX_TYPE_3D_FIX if self.ready else mavlink.GPS_FIX_TYPE_NO_GPS
+            return mavlink.MAVLink_gps_raw_int_message(usec, fix, lat, lon, alt_mm, 100, 100, round(v.speed * 100),
                                                        round(v.heading * 100) % 36000, 12)
         if name == "GLOBAL_POSITION_INT":
             return mavlink.MAVLink_global_position_int_message(ms, lat, lon, alt_mm, 0, round(vn * 100),
@@ -546,10 +730,10 @@ class Simulator:
             return self._home_local
         if self.mode == GUIDED:
             return self.guided
-        if self.mode == AUTO and 1 <= self.current < self.missions.count:
-            item = self.missions.item(self.current)
+        if self.mode == AUTO and self.mission_state == RUNNING and self.nav_loaded and self.nav_item is not None:
+            item = self.nav_item
             if item.command == mavlink.MAV_CMD_NAV_WAYPOINT:
-                return self._local(item)
+                return self._target(item)
             if item.command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
                 return self._home_local
         return None
@@ -594,3 +778,19 @@ class Simulator:
         reply = struct.pack("<HBBBBBBI", (seq + 1) % 65536, session, FTP_NAK, 1, opcode, 0, 0, 0) + bytes([error])
         self.reply(mavlink.MAVLink_file_transfer_protocol_message(0, who.sysid, who.compid,
                                                                   list(reply.ljust(251, b"\0"))), who)
+
+
+# AP_Mission::Mission_Command::type(), for the "Mission: %u %s" STATUSTEXT of AP_Mission::start_command
+_TYPE = {mavlink.MAV_CMD_NAV_WAYPOINT: "WP", mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH: "RTL",
+         mavlink.MAV_CMD_DO_CHANGE_SPEED: "ChangeSpeed"}
+
+
+def _upcoming(items: list[Item], current: int, n: int = 3) -> list[tuple[int, int, int, float]]:
+    """The next `n` navigation commands from `current` (AP_Mission_ChangeDetector's comparison)."""
+    out: list[tuple[int, int, int, float]] = []
+    for it in items[max(current, 1) - 1:]:
+        if it.command in NAV_COMMANDS:
+            out.append((it.command, it.x, it.y, it.param1))
+            if len(out) == n:
+                break
+    return out

@@ -109,7 +109,8 @@ def step(v: VehicleState, leg: Leg | None, p: Params, dt: float, speed_limit: fl
     tx, ty = leg.target
     to_target = bearing(tx - v.x, ty - v.y)
     error = wrap180(to_target - v.heading)
-    if not v.pivoting and abs(error) > p["WP_PIVOT_ANGLE"] > 0:
+    ackermann = not p.skid_steering
+    if not ackermann and not v.pivoting and abs(error) > p["WP_PIVOT_ANGLE"] > 0:
         v.pivoting, v.pivot_wait = True, p["WP_PIVOT_DELAY"]
     if v.pivoting:
         v.speed = _approach(v.speed, 0.0, accel * dt)
@@ -137,9 +138,16 @@ def step(v: VehicleState, leg: Leg | None, p: Params, dt: float, speed_limit: fl
         ay = leg.origin[1] + t * (ty - leg.origin[1])
         error = wrap180(bearing(ax - v.x, ay - v.y) - v.heading)
     max_rate = p["ATC_STR_RAT_MAX"]
+    cruise = p["WP_SPEED"] if speed_limit is None else speed_limit
+    if ackermann:
+        # Wheels that steer, not a tank: the path's curvature is at most 1 / TURN_RADIUS, so the heading
+        # turns no faster than speed / TURN_RADIUS (none at all standing still: no pivots, WP_PIVOT_ANGLE
+        # means nothing). Like ArduPilot's rover it slows into a sharp corner (down to a fifth of cruise
+        # at 90 degrees or more off), which tightens the turn, but it still overshoots and may loop.
+        max_rate = min(max_rate, math.degrees(max(v.speed, 0.0) / p["TURN_RADIUS"]))
+        cruise *= max(0.2, math.cos(math.radians(min(abs(error), 90.0))))
     v.turn_rate = max(-max_rate, min(max_rate, error / max(dt, 0.25)))
     v.heading = (v.heading + v.turn_rate * dt) % 360.0
-    cruise = p["WP_SPEED"] if speed_limit is None else speed_limit
     remaining = math.hypot(tx - v.x, ty - v.y)
     if leg.stop_at_target:
         # Brake so as to arrive (nearly) stopped: v^2 = 2 a d, planned at 80% of the limit so the

@@ -49,6 +49,10 @@ print(sent)
 """
 
 
+# A stub with no boot phase and an EKF ready at once, for tests about something else than booting.
+NO_BOOT: dict[str, float] = {"boot_s": 0.0, "ready_s": 0.0}
+
+
 def wall_mission() -> Mission:
     """A 20 m x 10 m field with a hidden wall at x = 15 m; the rover starts at (2.25, 5.25) facing east."""
     return parse_mission(WALL_MISSION, "wall.yaml")
@@ -57,10 +61,11 @@ def wall_mission() -> Mission:
 @contextmanager
 def simulator_thread(mission: Mission, speedup: float = 20.0, impairment: Impairment = Impairment(),
                      seed: int = 1, signing_key: bytes | None = None,
-                     gcs_sysids: frozenset[int] | None = None) -> Iterator[Simulator]:
-    """The stub running in a thread on udpin:127.0.0.1:<free port> (its `link.address`)."""
+                     gcs_sysids: frozenset[int] | None = None, **options: Any) -> Iterator[Simulator]:
+    """The stub running in a thread on udpin:127.0.0.1:<free port> (its `link.address`); `options` go to
+    Simulator (default: no boot phase, NO_BOOT)."""
     link = Link("udpin:127.0.0.1:0", 1, 1, impairment, seed, signing_key=signing_key)
-    sim = Simulator(mission, link, speedup=speedup, gcs_sysids=gcs_sysids)
+    sim = Simulator(mission, link, speedup=speedup, gcs_sysids=gcs_sysids, **{**NO_BOOT, **options})
     with in_thread(sim.run, sim.stop, link.close):
         yield sim
 
@@ -80,9 +85,9 @@ def in_thread(run: Callable[[], None], stop: Callable[[], None], close: Callable
 
 @contextmanager
 def running_stub(mission: Mission, speedup: float = 20.0, impairment: Impairment = Impairment(),
-                 seed: int = 1) -> Iterator[tuple[Simulator, Any]]:
+                 seed: int = 1, **options: Any) -> Iterator[tuple[Simulator, Any]]:
     """The stub in a thread, and a connected GCS (sysid 255)."""
-    with simulator_thread(mission, speedup, impairment, seed) as sim:
+    with simulator_thread(mission, speedup, impairment, seed, **options) as sim:
         gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{sim.link.address[1]}", source_system=255,
                                          source_component=190, dialect="ardupilotmega")
         try:
@@ -134,6 +139,8 @@ def upload(gcs: Any, points: list[tuple[float, float]], timeout: float = 30.0, h
             continue
         last = time.monotonic()
         if msg.get_type() == "MISSION_ACK":
+            if msg.type == mavlink.MAV_MISSION_INVALID_SEQUENCE:
+                continue  # ArduPilot NAKs a duplicate item and carries on
             return msg.type
         lat, lon = items[msg.seq]
         frame = mavlink.MAV_FRAME_GLOBAL if msg.seq == 0 else mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT

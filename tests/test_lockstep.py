@@ -12,7 +12,7 @@ import time
 import pytest
 from conftest import MISSIONS
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from sitl_harness import in_thread
+from sitl_harness import NO_BOOT, in_thread
 
 from rover_planner.mavlink.lockstep import GRANT, LockStep, link_clock, recv
 from rover_planner.mavlink.vehicle_commands import connect, wait_vehicle
@@ -40,7 +40,7 @@ def _grant(conn, tick: int) -> None:
 def stepped():
     """A lock-stepped stub in a thread, and a bare pymavlink link to it (no LockStep: the test grants)."""
     link = Link("udpin:127.0.0.1:0")
-    sim = Simulator(load_mission(MISSIONS / "paper_setup1.yaml"), link, lockstep=True)
+    sim = Simulator(load_mission(MISSIONS / "paper_setup1.yaml"), link, lockstep=True, **NO_BOOT)
     with in_thread(sim.run, sim.stop, link.close):
         conn = connect(f"udpout:127.0.0.1:{link.address[1]}")
         try:
@@ -94,7 +94,7 @@ def test_waits_count_simulated_seconds(stepped):
 
 def test_a_free_running_vehicle_refuses_grants_and_waits_count_wall_time():
     link = Link("udpin:127.0.0.1:0")
-    sim = Simulator(load_mission(MISSIONS / "paper_setup1.yaml"), link, speedup=5.0)
+    sim = Simulator(load_mission(MISSIONS / "paper_setup1.yaml"), link, speedup=5.0, **NO_BOOT)
     with in_thread(sim.run, sim.stop, link.close):
         conn = connect(f"udpout:127.0.0.1:{link.address[1]}")
         lock = LockStep(conn)

@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from sitl_harness import command, running_stub, upload, wait_for, wall_mission
+from sitl_harness import NO_BOOT, command, running_stub, upload, wait_for, wall_mission
 
 from rover_planner.mission.geo import enu_to_geo
 from sitl_stub.link import Link
@@ -36,7 +36,10 @@ def test_auto_mission_runs_to_the_end_in_order():
             if msg is not None and msg.get_type() == "MISSION_ITEM_REACHED":
                 reached.append(msg.seq)
         assert reached == [1, 2, 3]
-        wait_for(gcs, "HEARTBEAT", condition=lambda m: m.custom_mode == 4)  # HOLD at the end
+        # As Rover's ModeAuto::exit_mission (MIS_DONE_BEHAVE 0): the rover stops and stays in AUTO.
+        done = wait_for(gcs, "STATUSTEXT", condition=lambda m: m.text == "Mission Complete")
+        assert done.severity == mavlink.MAV_SEVERITY_NOTICE
+        wait_for(gcs, "HEARTBEAT", condition=lambda m: m.custom_mode == 10)
         pos = wait_for(gcs, "GLOBAL_POSITION_INT")
         lat, lon = route[-1]
         assert math.hypot((pos.lat / 1e7 - lat) * 111_320, (pos.lon / 1e7 - lon) * 111_320 * 0.815) < 0.6
@@ -61,9 +64,9 @@ def test_pivot_takes_angle_over_rate(angle, rate):
     assert v.pivot_time == pytest.approx((angle - 5.0) / rate, abs=2 * dt + 0.05)
 
 
-def test_collision_stops_the_rover_in_hold_and_is_reported():
+def test_collision_stops_the_rover_in_hold_and_is_reported_when_asked():
     mission = wall_mission()
-    with running_stub(mission, speedup=25.0) as (sim, gcs):
+    with running_stub(mission, speedup=25.0, report_collisions=True) as (sim, gcs):
         # A waypoint beyond the hidden wall at x = 15 m: the rover drives into it.
         assert upload(gcs, [geo(mission, 18.0, 5.25)]) == mavlink.MAV_MISSION_ACCEPTED
         command(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
@@ -93,7 +96,7 @@ def test_lidar_ranges_against_a_known_wall_in_the_simulator():
     mission = wall_mission()
     link = Link("udpin:127.0.0.1:0")
     try:
-        sim = Simulator(mission, link)
+        sim = Simulator(mission, link, **NO_BOOT)
         sim.vehicle.x, sim.vehicle.y, sim.vehicle.heading = 11.0, 5.0, 90.0  # 4 m west of the wall
         d = sim.lidar_scan()
         assert d[0] == pytest.approx(4.0, abs=0.02)

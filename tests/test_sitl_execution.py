@@ -6,17 +6,17 @@ import math
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from sitl_harness import GCS, load, run_until, wall_mission
+from sitl_harness import GCS, NO_BOOT, load, run_until, wall_mission
 
 from rover_planner.mission.geo import enu_to_geo
 from sitl_stub.link import Link
-from sitl_stub.sim import AUTO, GUIDED, HOLD, RATE_HZ, Simulator
+from sitl_stub.sim import AUTO, GUIDED, RATE_HZ, Simulator
 
 
 @pytest.fixture
 def sim():
     link = Link("udpin:127.0.0.1:0")
-    yield Simulator(wall_mission(), link, speedup=float("inf"))
+    yield Simulator(wall_mission(), link, speedup=float("inf"), **NO_BOOT)
     link.close()
 
 def test_hold_time_speed_change_and_rtl(sim):
@@ -26,11 +26,13 @@ def test_hold_time_speed_change_and_rtl(sim):
     run_until(sim, lambda: 2 in sim.reached)
     reached_at = sim.t
     run_until(sim, lambda: 3 in sim.reached)
-    # 3 s hold at item 2, then 4 m at the 1 m/s DO_CHANGE_SPEED asked for (not WP_SPEED's 2 m/s).
-    assert sim.t - reached_at > 3.0 + 4.0 / 1.0 * 0.8
+    # Item 2 is reported after its 3 s loiter (ModeAuto::verify_command_callback reports a command once it
+    # is complete): 3.75 m at the 1 m/s DO_CHANGE_SPEED asked for, then 3 s; then 4 m more at 1 m/s.
+    assert reached_at > 3.75 / 1.0 * 0.8 + 3.0
+    assert sim.t - reached_at > 4.0 / 1.0 * 0.8
     assert sim.vehicle.speed <= 1.0 + 1e-9
-    run_until(sim, lambda: sim.mode == HOLD)
-    assert sim.reached == [2, 3, 4]
+    run_until(sim, lambda: sim.mission_complete)
+    assert sim.reached == [2, 3, 4] and sim.mode == AUTO  # Rover stays in AUTO, stopped, at the end
     assert math.hypot(sim.vehicle.x - 2.25, sim.vehicle.y - 5.25) < 0.5  # back home
 
 
@@ -46,7 +48,7 @@ def test_same_inputs_same_trajectory():
     def drive() -> list[tuple[float, float, float]]:
         link = Link("udpin:127.0.0.1:0")
         try:
-            s = Simulator(wall_mission(), link, speedup=float("inf"))
+            s = Simulator(wall_mission(), link, speedup=float("inf"), **NO_BOOT)
             load(s, [(16, 0, 0, 8.0, 5.25), (16, 0, 0, 8.0, 8.5), (16, 0, 0, 3.0, 8.5)])
             s.arm(True, False)
             s.set_mode(AUTO)
@@ -69,7 +71,7 @@ def test_no_speed_tunnels_through_a_thin_wall():
                             "start_heading: 90\ngoal: [380, 20]\nvehicle: {radius_m: 0.0}\n", "thin.yaml")
     link = Link("udpin:127.0.0.1:0")
     try:
-        s = Simulator(mission, link, speedup=float("inf"))
+        s = Simulator(mission, link, speedup=float("inf"), **NO_BOOT)
         s.params.set("WP_SPEED", 100.0)
         s.params.set("ATC_ACCEL_MAX", 9.0)
         load(s, [(16, 0, 0, 95.0, 5.125)])
@@ -81,15 +83,16 @@ def test_no_speed_tunnels_through_a_thin_wall():
         link.close()
 
 
-def test_lost_final_ack_is_answered_again(sim):
+def test_item_after_the_final_ack_is_an_error(sim):
     acks = []
     sim.missions.send = lambda msg, peer: acks.append(msg) if msg.get_type() == "MISSION_ACK" else None
     load(sim, [(16, 0, 0, 6.0, 5.25)])
     assert [a.type for a in acks] == [mavlink.MAV_MISSION_ACCEPTED]
-    # The GCS never saw that ACK and sends the last item again: the vehicle says ACCEPTED again.
+    # The GCS never saw that ACK and sends the last item again: ArduPilot is no longer receiving
+    # (GCS_MAVLINK::handle_mission_item, "!prot->receiving") and answers MAV_MISSION_ERROR.
     sim.missions.handle(mavlink.MAVLink_mission_item_int_message(1, 1, 1, 6, 16, 0, 1, 0, 0, 0, 0, 0, 0, 0.0, 0),
                         GCS)
-    assert [a.type for a in acks] == [mavlink.MAV_MISSION_ACCEPTED] * 2
+    assert [a.type for a in acks] == [mavlink.MAV_MISSION_ACCEPTED, mavlink.MAV_MISSION_ERROR]
 
 
 def test_integer_params_hold_whole_numbers(sim):

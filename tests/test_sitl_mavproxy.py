@@ -11,10 +11,11 @@ from pathlib import Path
 
 import pytest
 from conftest import MISSIONS
+from sitl_harness import NO_BOOT
 
 from rover_planner.mission.schema import load_mission
 from sitl_stub.link import Link
-from sitl_stub.sim import HOLD, Simulator
+from sitl_stub.sim import AUTO, Simulator
 
 # Installed with the `test` extra, next to this interpreter (a venv's bin/ need not be on PATH).
 MAVPROXY = next((str(p) for p in [Path(sys.executable).parent / "mavproxy.py"] if p.exists()),
@@ -28,7 +29,7 @@ def test_mavproxy_loads_lists_and_runs_a_mission(tmp_path: Path) -> None:
     subprocess.run([sys.executable, "-m", "rover_planner", "plan", str(MISSIONS / "paper_setup1.yaml"),
                     "--out", str(route)], check=True, capture_output=True, timeout=120)
     link = Link("udpin:127.0.0.1:0")
-    sim = Simulator(mission, link, speedup=5.0)
+    sim = Simulator(mission, link, speedup=5.0, **NO_BOOT)
     runner = threading.Thread(target=sim.run, daemon=True)
     runner.start()
     proxy = subprocess.Popen(
@@ -42,7 +43,7 @@ def test_mavproxy_loads_lists_and_runs_a_mission(tmp_path: Path) -> None:
             proxy.stdin.write(line + "\n")
             proxy.stdin.flush()
         deadline = time.monotonic() + 60
-        while not (sim.reached == [1, 2] and sim.mode == HOLD) and time.monotonic() < deadline:
+        while not (sim.reached == [1, 2] and sim.mission_complete) and time.monotonic() < deadline:
             time.sleep(0.2)
         proxy.stdin.write("exit\n")
         proxy.stdin.flush()
@@ -55,5 +56,5 @@ def test_mavproxy_loads_lists_and_runs_a_mission(tmp_path: Path) -> None:
         link.close()
     assert "Loaded 3 waypoints" in out and "MISSION_ACK: TYPE_MISSION: ACCEPTED" in out
     assert "Saved 3 waypoints" in out  # `wp list` downloaded them back
-    assert sim.reached == [1, 2] and sim.mode == HOLD and sim.collisions == 0
+    assert sim.reached == [1, 2] and sim.mode == AUTO and sim.collisions == 0  # stopped in AUTO, as Rover
     assert "Mission complete" in out

@@ -46,9 +46,9 @@ def test_commands_are_acknowledged():
     with running_stub(wall_mission()) as (_, gcs):
         assert command(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mavlink.MAV_RESULT_ACCEPTED
         hb = wait_for(gcs, "HEARTBEAT", condition=lambda m: m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-        assert hb.system_status == mavlink.MAV_STATE_ACTIVE
-        # AUTO without a mission is refused, as ArduPilot Rover does.
-        assert command(gcs, mavlink.MAV_CMD_DO_SET_MODE, 1, 10) == mavlink.MAV_RESULT_DENIED
+        assert hb.system_status == mavlink.MAV_STATE_STANDBY  # Rover's status follows the mode: HOLD is STANDBY
+        # AUTO without a mission is refused, as ArduPilot Rover does (_set_mode_common: FAILED).
+        assert command(gcs, mavlink.MAV_CMD_DO_SET_MODE, 1, 10) == mavlink.MAV_RESULT_FAILED
         assert command(gcs, mavlink.MAV_CMD_DO_SET_MODE, 1, 15) == mavlink.MAV_RESULT_ACCEPTED
         wait_for(gcs, "HEARTBEAT", condition=lambda m: m.custom_mode == 15)
         assert command(gcs, mavlink.MAV_CMD_DO_PARACHUTE, 2) == mavlink.MAV_RESULT_UNSUPPORTED
@@ -81,9 +81,9 @@ def test_bad_uploads_get_the_right_nak_and_keep_the_old_mission():
         gcs.mav.mission_count_send(1, 1, 65535, 0)
         assert wait_for(gcs, "MISSION_ACK").type == mavlink.MAV_MISSION_NO_SPACE
         gcs.mav.mission_count_send(1, 1, 3, 0)
-        wait_for(gcs, "MISSION_REQUEST_INT", condition=lambda m: m.seq == 0)
+        wait_for(gcs, "MISSION_REQUEST", condition=lambda m: m.seq == 0)
         gcs.mav.mission_item_int_send(1, 1, 0, 0, 16, 0, 1, 0, 0, 0, 0, 0, 0, 0.0, 0)
-        wait_for(gcs, "MISSION_REQUEST_INT", condition=lambda m: m.seq == 1)
+        wait_for(gcs, "MISSION_REQUEST", condition=lambda m: m.seq == 1)
         gcs.mav.mission_item_send(1, 1, 1, 3, 16, 0, 1, 0, 0, 0, 0, float("nan"), 149.0, 0.0, 0)
         assert wait_for(gcs, "MISSION_ACK").type == mavlink.MAV_MISSION_INVALID_PARAM5_X
         assert sim.missions.count == 2  # the old mission is still in force
@@ -94,7 +94,7 @@ def test_second_uploader_is_denied():
     mission = wall_mission()
     with running_stub(mission) as (sim, gcs):
         gcs.mav.mission_count_send(1, 1, 3, 0)
-        wait_for(gcs, "MISSION_REQUEST_INT")
+        wait_for(gcs, "MISSION_REQUEST")
         other = __import__("pymavlink.mavutil", fromlist=["x"]).mavlink_connection(
             f"udpout:127.0.0.1:{sim.link.address[1]}", source_system=250, dialect="ardupilotmega")
         try:

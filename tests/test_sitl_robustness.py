@@ -8,7 +8,7 @@ import time
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from sitl_harness import running_stub, wait_for, wall_mission
+from sitl_harness import NO_BOOT, running_stub, wait_for, wall_mission
 
 from sitl_stub.link import Link
 from sitl_stub.mission_server import CAPACITY, FRAMES, SUPPORTED_COMMANDS
@@ -55,7 +55,7 @@ def _frame(msg) -> bytes:
 def test_fuzzed_input_keeps_the_vehicle_sane(frames):
     link = Link("udpin:127.0.0.1:0")
     try:
-        sim = Simulator(wall_mission(), link, speedup=float("inf"))
+        sim = Simulator(wall_mission(), link, speedup=float("inf"), **NO_BOOT)
         peer = ("127.0.0.1", 9)  # the discard port: replies go nowhere, harmlessly
         for data in frames:
             for msg in link._parse(data, peer):

@@ -140,20 +140,23 @@ def step(v: VehicleState, leg: Leg | None, p: Params, dt: float, speed_limit: fl
     max_rate = p["ATC_STR_RAT_MAX"]
     cruise = p["WP_SPEED"] if speed_limit is None else speed_limit
     if ackermann:
-        # Wheels that steer, not a tank: the path's curvature is at most 1 / TURN_RADIUS, so the heading
-        # turns no faster than speed / TURN_RADIUS (none at all standing still: no pivots, WP_PIVOT_ANGLE
-        # means nothing). Like ArduPilot's rover it slows into a sharp corner (down to a fifth of cruise
-        # at 90 degrees or more off), which tightens the turn, but it still overshoots and may loop.
-        max_rate = min(max_rate, math.degrees(max(v.speed, 0.0) / p["TURN_RADIUS"]))
+        # Wheels that steer, not a tank: like ArduPilot's rover it slows into a sharp corner (down to a
+        # fifth of cruise at 90 degrees or more off), which tightens the turn, but it still overshoots.
         cruise *= max(0.2, math.cos(math.radians(min(abs(error), 90.0))))
-    v.turn_rate = max(-max_rate, min(max_rate, error / max(dt, 0.25)))
-    v.heading = (v.heading + v.turn_rate * dt) % 360.0
     remaining = math.hypot(tx - v.x, ty - v.y)
     if leg.stop_at_target:
         # Brake so as to arrive (nearly) stopped: v^2 = 2 a d, planned at 80% of the limit so the
         # rate-limited speed can follow the curve down instead of lagging it past the target.
         cruise = min(cruise, math.sqrt(2.0 * 0.8 * accel * max(remaining, 0.0)) + 0.02)
-    v.speed = _approach(v.speed, cruise, accel * dt)
+    if ackermann:
+        # The path's curvature is at most 1 / TURN_RADIUS: the heading turns no faster than the step's
+        # speed / TURN_RADIUS, none at all standing still (no pivots: WP_PIVOT_ANGLE means nothing).
+        v.speed = _approach(v.speed, cruise, accel * dt)
+        max_rate = min(max_rate, math.degrees(v.speed / p["TURN_RADIUS"]))
+    v.turn_rate = max(-max_rate, min(max_rate, error / max(dt, 0.25)))
+    v.heading = (v.heading + v.turn_rate * dt) % 360.0
+    if not ackermann:
+        v.speed = _approach(v.speed, cruise, accel * dt)
     _move(v, dt)
     return reached(v, leg, p["WP_RADIUS"])
 

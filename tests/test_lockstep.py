@@ -169,7 +169,8 @@ def test_a_lossy_link_costs_the_same_simulated_time_on_every_run(tmp_path):
     for i in range(2):
         port = free_udp_port()
         stub = subprocess.Popen([sys.executable, "-m", "sitl_stub", "--mission", str(MISSIONS / "paper_setup2.yaml"),
-                                 "--connect", f"udpin:127.0.0.1:{port}", "--lockstep", "--loss", "0.1", "--seed", "1"],
+                                 "--connect", f"udpin:127.0.0.1:{port}", "--lockstep", "--loss", "0.1", "--seed", "1",
+                                 "--boot-s", "0", "--ready-s", "0"],  # about the clock, not the boot
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
             log = tmp_path / f"lossy{i}.mcap"

@@ -57,4 +57,4 @@ def test_mavproxy_loads_lists_and_runs_a_mission(tmp_path: Path) -> None:
     assert "Loaded 3 waypoints" in out and "MISSION_ACK: TYPE_MISSION: ACCEPTED" in out
     assert "Saved 3 waypoints" in out  # `wp list` downloaded them back
     assert sim.reached == [1, 2] and sim.mode == AUTO and sim.collisions == 0  # stopped in AUTO, as Rover
-    assert "Mission complete" in out
+    assert "Mission Complete" in out  # Rover's ModeAuto::exit_mission wording

@@ -12,7 +12,7 @@ import time
 import pytest
 from conftest import MISSIONS
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from sitl_harness import in_thread
+from sitl_harness import NO_BOOT, in_thread
 
 from rover_planner.mavlink.lockstep import GRANT, LockStep, link_clock, recv
 from rover_planner.mavlink.vehicle_commands import connect, wait_vehicle
@@ -40,7 +40,7 @@ def _grant(conn, tick: int) -> None:
 def stepped():
     """A lock-stepped stub in a thread, and a bare pymavlink link to it (no LockStep: the test grants)."""
     link = Link("udpin:127.0.0.1:0")
-    sim = Simulator(load_mission(MISSIONS / "paper_setup1.yaml"), link, lockstep=True)
+    sim = Simulator(load_mission(MISSIONS / "paper_setup1.yaml"), link, lockstep=True, **NO_BOOT)
     with in_thread(sim.run, sim.stop, link.close):
         conn = connect(f"udpout:127.0.0.1:{link.address[1]}")
         try:
@@ -94,7 +94,7 @@ def test_waits_count_simulated_seconds(stepped):
 
 def test_a_free_running_vehicle_refuses_grants_and_waits_count_wall_time():
     link = Link("udpin:127.0.0.1:0")
-    sim = Simulator(load_mission(MISSIONS / "paper_setup1.yaml"), link, speedup=5.0)
+    sim = Simulator(load_mission(MISSIONS / "paper_setup1.yaml"), link, speedup=5.0, **NO_BOOT)
     with in_thread(sim.run, sim.stop, link.close):
         conn = connect(f"udpout:127.0.0.1:{link.address[1]}")
         lock = LockStep(conn)
@@ -169,7 +169,8 @@ def test_a_lossy_link_costs_the_same_simulated_time_on_every_run(tmp_path):
     for i in range(2):
         port = free_udp_port()
         stub = subprocess.Popen([sys.executable, "-m", "sitl_stub", "--mission", str(MISSIONS / "paper_setup2.yaml"),
-                                 "--connect", f"udpin:127.0.0.1:{port}", "--lockstep", "--loss", "0.1", "--seed", "1"],
+                                 "--connect", f"udpin:127.0.0.1:{port}", "--lockstep", "--loss", "0.1", "--seed", "1",
+                                 "--boot-s", "0", "--ready-s", "0"],  # about the clock, not the boot
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
             log = tmp_path / f"lossy{i}.mcap"

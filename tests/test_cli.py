@@ -32,6 +32,8 @@ def test_plan_json_has_the_documented_fields() -> None:
     assert out["cost"] == pytest.approx(out["length_m"] + out["turn_cost_m"] * out["heading_change_deg"] / 90)
     assert [(w["x"], w["y"]) for w in out["waypoints"]] == [(0, 0), (0, 6), (7, 6)]
     assert (out["legs_mended"], out["legs_not_clear"], out["intrusion_m"]) == (0, 0, 0.0)
+    home = out["waypoints"][0]  # ArduPilot SITL's --home for this start: the start cell's centre, 584 m, facing 0
+    assert out["sitl_home"] == f"{home['lat']:.7f},{home['lon']:.7f},584,{out['start_heading'] or 0:g}"
 
 
 def test_overrides_change_the_search() -> None:

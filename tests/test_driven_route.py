@@ -55,16 +55,18 @@ def sampled_clearance(shape: np.ndarray, blocked: np.ndarray, res: float) -> tup
 
 
 def drive_in_stub(mission: Mission, cells: np.ndarray, marks: np.ndarray) -> tuple[int, bool]:
-    """Upload the centres of cells[marks[1:]] to the stub in-process, drive them in AUTO until it holds:
+    """Upload the centres of cells[marks[1:]] to the stub in-process, drive them in AUTO until it completes
+    the mission (ArduPilot's "Mission Complete", still in AUTO) or holds after a collision:
     its collisions, and whether it completed the mission."""
     link = Link("udpin:127.0.0.1:0")
     try:
-        sim = Simulator(mission, link, speedup=float("inf"))
+        # Booted already; a collision reported and held (the stub's own report), so that the drive ends there.
+        sim = Simulator(mission, link, speedup=float("inf"), boot_s=0.0, ready_s=0.0, report_collisions=True)
         points = (cells[marks[1:]] + 0.5) * mission.grid.resolution
         load(sim, [(16, 0.0, 0.0, e, n) for e, n in points])
         sim.arm(True, False)
         sim.set_mode(AUTO)
-        run_until(sim, lambda: sim.mode == HOLD, limit_s=200.0)
+        run_until(sim, lambda: sim.mode == HOLD or sim.mission_complete, limit_s=200.0)
         return sim.collisions, sim.mission_complete
     finally:
         link.close()

@@ -39,6 +39,9 @@ def plan_json(mission: Mission, plan: Plan) -> dict:
         "cost": m.cost_m,
         "start": list(mission.start),
         "start_heading": mission.start_heading,
+        # The start as ArduPilot SITL's --home LAT,LON,ALT,YAW: the simulated rover boots where the plan starts.
+        "sitl_home": f"{plan.waypoints[0].lat:.7f},{plan.waypoints[0].lon:.7f},{mission.origin.alt:g},"
+                     f"{mission.start_heading or 0.0:g}",  # no start heading: any will do
         "goals": [list(g) for g in mission.goals],
         "cells": plan.cells.tolist(),
         "waypoints": [{"x": w.x, "y": w.y, "lat": w.lat, "lon": w.lon} for w in plan.waypoints],

@@ -163,6 +163,11 @@ class MissionClient:
                     return TransferReport(len(items), sent, retries, self.clock() - t0)
                 if msg.type == mavlink.MAV_MISSION_ACCEPTED:
                     continue  # a stale ACK of an earlier transfer
+                if msg.type == mavlink.MAV_MISSION_INVALID_SEQUENCE:
+                    continue  # ArduPilot's answer to a duplicate item (our resend crossed its request): it asks again
+                if msg.type == mavlink.MAV_MISSION_ERROR and highest == len(items) - 1 and self._holds(items):
+                    # ArduPilot's answer to the last item resent after its final ACK was lost: it has them all.
+                    return TransferReport(len(items), sent, retries, self.clock() - t0)
                 raise MissionTransferError(f"vehicle {vehicle} rejected the mission at item {max(highest, 0)} of "
                                            f"{len(items)}: {result_name(msg.type)}", msg.type)
             if not 0 <= msg.seq < len(items):
@@ -173,6 +178,14 @@ class MissionClient:
             if msg.seq > highest:
                 highest = msg.seq
                 self.progress(highest + 1, len(items))
+
+    def _holds(self, items: list[MissionItem]) -> bool:
+        """Whether the vehicle's mission is `items` (downloaded and compared)."""
+        try:
+            self.verify(items)
+        except MissionTransferError:
+            return False
+        return True
 
     def verify(self, items: list[MissionItem]) -> None:
         """Download the mission back and compare it with `items` (positions to 1e-7 degrees)."""
@@ -211,7 +224,9 @@ class MissionClient:
         that a resend never drags a rover that is already driving the mission back along it."""
         vehicle = Vehicle(self.target[0], self.target[1], 0, 0)
         try:
-            command(self.conn, vehicle, mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, seq, 0)
+            # param2 1: reset, so that a mission the vehicle completed becomes active again (ArduPilot stays in
+            # AUTO at "Mission Complete", and AUTO again would not restart it).
+            command(self.conn, vehicle, mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, seq, 1)
             return
         except CommandRefused as e:
             if e.result != mavlink.MAV_RESULT_UNSUPPORTED:

@@ -162,6 +162,7 @@ class MissionRun:
         self.blocked = False  # the route crosses a newly seen obstacle
         self.collided = False
         self.ended = False  # the vehicle said its mission is complete, and goals are left
+        self.complete = False  # the vehicle's mission state, as it last said (MISSION_CURRENT, "Mission Complete")
         self.ended_early = 0  # missions the vehicle ended with goals left, in a row
         self.recover_why: str | None = None  # "link back" or "vehicle rebooted"
         self.spell: list[Any] | None = None  # the clearance violation going on: [start s, least m, inside]
@@ -227,7 +228,7 @@ class MissionRun:
         wait_ready(self.conn, self.vehicle, self.ready_timeout_s, show=lambda text: self.show(text + "\n"))
         self.prepare()
         self.plan_and_upload()
-        self.client.set_current(1)
+        self._start_route()
         arm_when_ready(self.conn, self.vehicle, self.arm_timeout_s, show=lambda text: self.show(text + "\n"))
         set_mode(self.conn, self.vehicle, "AUTO")
 
@@ -238,7 +239,7 @@ class MissionRun:
         try:
             wait_ready(self.conn, self.vehicle, self.ready_timeout_s, show=lambda text: self.show(text + "\n"))
             self.plan_and_upload()
-            self.client.set_current(1)
+            self._start_route()
             if not self.armed:
                 arm_when_ready(self.conn, self.vehicle, self.arm_timeout_s, show=lambda text: self.show(text + "\n"))
             set_mode(self.conn, self.vehicle, "AUTO")
@@ -322,7 +323,8 @@ class MissionRun:
         elif kind == "MISSION_ITEM_REACHED":
             self._reached(msg.seq)
         elif kind == "STATUSTEXT" and msg.text.lower().startswith("mission complete"):
-            self.mode = ROVER_MODES["HOLD"]  # ArduPilot Rover's "Mission Complete": it holds (MIS_DONE_BEHAVE 0)
+            # ArduPilot Rover's "Mission Complete": it stops, and stays in AUTO (MIS_DONE_BEHAVE 0, "Hold in Auto")
+            self.complete = True
             self.ended = not self.done
         elif kind == "STATUSTEXT" and msg.text.startswith("collision at") and not self.done:
             self.summary.collisions += 1
@@ -347,7 +349,7 @@ class MissionRun:
                 self._recover(why)
             elif self.ended:
                 self.ended = False
-                if self.mode == ROVER_MODES["HOLD"]:  # not a report from before our last start
+                if self.complete:  # still: not a report from before the route was started again
                     self._ended_early()
             elif self.collided or self.blocked:
                 resume = self.collided
@@ -363,6 +365,13 @@ class MissionRun:
                 raise
             self.log.event("transfer_cut", "warning", "a transfer cut short by the lost link: retried when it is back")
             self.recover_why = self.recover_why or "link back"
+
+    def _start_route(self) -> None:
+        """The route just uploaded, from its item 1: ArduPilot keeps its current item (and a completed mission's
+        state) across uploads. `or_later` for a vehicle without DO_SET_MISSION_CURRENT: a resend never drags a
+        rover that has driven on back along the route."""
+        self.client.set_current(1, or_later=True)
+        self.complete = False
 
     def _ended_early(self) -> None:
         """The vehicle finished its mission short of a goal (its WP_RADIUS passed over it, or it resumed an old
@@ -471,7 +480,7 @@ class MissionRun:
         except MissionTransferError as e:
             self.log.event("verify", "warning", f"{what}: {e}")
             self.plan_and_upload()
-            self.client.set_current(1, or_later=True)
+            self._start_route()
             verdict = "mission re-uploaded"
         if not self.armed:
             arm(self.conn, self.vehicle)
@@ -643,7 +652,7 @@ class MissionRun:
         while the new one was on its way (the vehicle ended its mission in HOLD)."""
         self.summary.replans += 1
         self.plan_and_upload()
-        self.client.set_current(1, or_later=True)
+        self._start_route()
         if self.done:
             return  # the new route was driven to its goal meanwhile: AUTO again would start it over
         if resume or self.mode != ROVER_MODES["AUTO"]:
@@ -656,6 +665,7 @@ class MissionRun:
         if self.route is None or not self.goals or getattr(msg, "total", 0) != len(self.route.marks) - 1:
             return  # another mission's progress (or a vehicle that does not say)
         complete = getattr(msg, "mission_state", 0) == mavlink.MISSION_STATE_COMPLETE
+        self.complete = complete
         last = len(self.route.marks) - 1 if complete else msg.seq - 1
         radius = self.mission.vehicle.acceptance_radius_m(self.res)
         for seq in range(1, last + 1):

@@ -193,7 +193,15 @@ class Simulator:
         dt = 1.0 / RATE_HZ
         backlog: list[tuple[Any, tuple[str, int]]] = []
         first = True
+        grantor: tuple[str, int] | None = None  # who granted the last window
         while not self.stopped and (duration is None or self.t < duration):
+            # A ground station that was not the last to grant starts a session of its own (a second `run` on
+            # the same vehicle): it counts ticks from 0, so it is told the clock (an answer, no window).
+            for m, a in backlog:
+                if is_grant(m) and self._for_us(m) and grantor is not None and a != grantor \
+                        and int(m.param1) <= self.tick:
+                    grantor = a
+                    self.link.send_control(grant_ack(self.tick, m.get_srcSystem(), m.get_srcComponent()), a)
             # A grant for a tick we stand at or beyond is a copy (sent again while we were starting): no window.
             grant = next((i for i, (m, _) in enumerate(backlog)
                           if is_grant(m) and self._for_us(m) and int(m.param1) > self.tick), None)
@@ -204,6 +212,7 @@ class Simulator:
                 backlog += self.link.due()
                 continue
             before, (msg, address), backlog = backlog[:grant], backlog[grant], backlog[grant + 1:]
+            grantor = address
             before = [(m, a) for m, a in before if not is_grant(m)]
             if first:  # who spoke before the first grant did not know the clock yet: unheard, as if before boot
                 before, first = [], False

@@ -97,7 +97,8 @@ def test_serve_go_to_right_after_boot_waits_then_drives(tmp_path: Path) -> None:
     path = tmp_path / "wall.yaml"
     path.write_text(WALL_MISSION)
     mission = wall_mission()
-    with simulator_thread(mission, **{**BOOTED, "lockstep": False}, speedup=5.0) as sim:
+    # No position for 30 simulated seconds (6 s here): the go-to surely comes while the vehicle is not ready.
+    with simulator_thread(mission, **{**BOOTED, "lockstep": False, "ready_s": 30.0}, speedup=5.0) as sim:
         gcs_port = free_udp_port()
         service = subprocess.Popen([sys.executable, "-m", "rover_planner", "serve", "--mission", str(path),
                                     "--vehicle", f"udpout:127.0.0.1:{sim.link.address[1]}", "--gcs",

@@ -138,7 +138,8 @@ def test_metadata_and_attachments(recorded_run):
     planner_log, stub_log, _ = recorded_run
     log = LogReader(planner_log)
     events = [json.loads(m.data)["kind"] for ch, m in log.messages() if ch.topic == "/planner/events"]
-    assert events[0] == "plan" and "replan" in events and "upload" in events and events[-2:] == ["goal", "done"]
+    assert events[:2] == ["vehicle_params", "plan"] and "replan" in events and "upload" in events
+    assert events[-2:] == ["goal", "done"]
     meta = log.metadata["rover-planner"]
     assert meta["command"] == "run" and meta["mission_sha256"] == hashlib.sha256(MISSION.read_bytes()).hexdigest()
     assert {"version.rover-planner", "version.pymavlink", "version.mcap"} <= set(meta)

@@ -182,7 +182,8 @@ def arm_when_ready(conn: Any, vehicle: Vehicle, timeout_s: float = 60.0,
             refusal = str(e)
         reasons = _arming_reasons(conn, vehicle, status, t0)
         why = "; ".join(reasons) or refusal
-        if reasons and not all(transient(r) for r in reasons):
+        if reasons and not all(transient(r) for r in reasons) and status.waiting_for() is None:
+            # (while it still boots or has no position, every refusal is one that passes: "Mode not armable")
             raise VehicleError(f"vehicle {vehicle.sysid} refused to arm: {why}")
         if watch.clock() + ARM_RETRY_S > deadline:
             raise VehicleError(f"vehicle {vehicle.sysid} not ready to arm after {timeout_s:g} s: {why}")

@@ -224,9 +224,10 @@ class MissionClient:
         that a resend never drags a rover that is already driving the mission back along it."""
         vehicle = Vehicle(self.target[0], self.target[1], 0, 0)
         try:
-            # param2 1: reset, so that a mission the vehicle completed becomes active again (ArduPilot stays in
-            # AUTO at "Mission Complete", and AUTO again would not restart it).
-            command(self.conn, vehicle, mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, seq, 1)
+            # Without param2's reset: ArduPilot's reset also resumes the mission at once, in any mode, and a
+            # mission started before its EKF has an origin ends in an internal error ("flow_of_ctrl") that
+            # refuses arming until a reboot (GCS_Common handle_command_do_set_mission_current, AR_WPNav).
+            command(self.conn, vehicle, mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, seq, 0)
             return
         except CommandRefused as e:
             if e.result != mavlink.MAV_RESULT_UNSUPPORTED:

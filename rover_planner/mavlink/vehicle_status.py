@@ -23,6 +23,7 @@ Example:
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -70,6 +71,7 @@ class VehicleStatus:
     gps_fix: int | None = None  # GPS_RAW_INT fix_type, when it sends one
     home: tuple[float, float] | None = None  # HOME_POSITION, degrees
     capabilities: int | None = None  # AUTOPILOT_VERSION's, once it answered
+    ekf_flags: int | None = None  # ArduPilot's EKF_STATUS_REPORT flags, once it sent one
     texts: list[tuple[float, str]] = field(default_factory=list)  # (link clock, STATUSTEXT) latest last
 
     @property
@@ -86,8 +88,11 @@ class VehicleStatus:
         we know (ArduPilot, PX4) has the capability, so a vehicle that has not said is taken to have it."""
         return self.capabilities is None or bool(self.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT)
 
-    def waiting_for(self) -> str | None:
-        """What the vehicle still lacks to take a mission, in words; None when it is ready."""
+    def waiting_for(self, need_home: bool = False) -> str | None:
+        """What the vehicle still lacks to take a mission, in words; None when it is ready. `need_home`: its
+        HOME_POSITION too, which ArduPilot sends only once its EKF has an origin; before that a position comes
+        from the GPS alone, and a mission started then ends ArduPilot's AR_WPNav in an internal error
+        ("flow_of_ctrl") that refuses arming until it reboots."""
         if self.booting:
             mode = "INITIALISING" if self.mode in (None, ROVER_INITIALISING) else f"mode {self.mode}"
             state = mavlink.enums["MAV_STATE"][self.system_status].name[10:] if self.system_status in \
@@ -97,6 +102,12 @@ class VehicleStatus:
             return f"a 3D GPS fix (fix type {self.gps_fix})"
         if self.position is None:
             return "a position (none sent yet, or at lat/lon 0)"
+        if need_home and self.home is None:
+            return "its home position (its EKF has no origin yet)"
+        if self.ekf_flags is not None and (not self.ekf_flags & mavlink.EKF_POS_HORIZ_ABS or
+                                           self.ekf_flags & mavlink.EKF_CONST_POS_MODE):
+            # Rover refuses AUTO ("requires position") until its EKF gives an absolute position
+            return f"an EKF position estimate (EKF_STATUS_REPORT flags 0x{self.ekf_flags:x})"
         return None
 
     def said_since(self, t: float) -> list[str]:
@@ -131,6 +142,8 @@ class StatusWatch:
             s.home = (msg.latitude / 1e7, msg.longitude / 1e7)
         elif kind == "AUTOPILOT_VERSION":
             s.capabilities = msg.capabilities
+        elif kind == "EKF_STATUS_REPORT":
+            s.ekf_flags = msg.flags
         elif kind == "STATUSTEXT":
             s.texts = [*s.texts[1 - REPORTS_KEPT:], (self.clock(), msg.text)]
 
@@ -142,22 +155,29 @@ def status_watch(conn: Any) -> StatusWatch:
 
 def wait_ready(conn: Any, vehicle: Vehicle, timeout_s: float = 60.0,
                show: Callable[[str], None] = lambda text: None) -> VehicleStatus:
-    """Wait (at most `timeout_s` of the link's clock) until the vehicle has booted and has a position,
-    showing each new thing waited for; raises VehicleError naming what it still lacks."""
+    """Wait (at most `timeout_s` of the link's clock) until the vehicle has booted and has a position (an
+    ArduPilot its home too), showing each new thing waited for; raises VehicleError naming what it lacks."""
     watch = status_watch(conn)
     status = watch.of(vehicle.sysid)
-    request_message(conn, vehicle, mavlink.MAVLINK_MSG_ID_HOME_POSITION)
     t0 = watch.clock()
     deadline = t0 + timeout_s
     shown = None
-    while (lack := status.waiting_for()) is not None:
+    asked = -math.inf
+    while (lack := status.waiting_for(need_home=vehicle.ardupilot)) is not None:
+        if watch.clock() - asked >= 1.0:
+            if status.home is None:  # ArduPilot answers only once it has one
+                request_message(conn, vehicle, mavlink.MAVLINK_MSG_ID_HOME_POSITION)
+            if vehicle.ardupilot:  # the EKF's own word on its position, whatever the streams it was set to send
+                request_message(conn, vehicle, mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT)
+            asked = watch.clock()
         if lack != shown and watch.clock() - t0 >= QUIET_S:
             show(f"waiting for vehicle {vehicle.sysid}: {lack}")
             shown = lack
         left = deadline - watch.clock()
         if left <= 0:
             raise VehicleError(f"vehicle {vehicle.sysid} not ready after {timeout_s:g} s: still waiting for {lack}")
-        recv(conn, ["HEARTBEAT", "GLOBAL_POSITION_INT", "GPS_RAW_INT"], min(left, 1.0),
+        recv(conn, ["HEARTBEAT", "GLOBAL_POSITION_INT", "GPS_RAW_INT", "HOME_POSITION", "EKF_STATUS_REPORT"],
+             min(left, 1.0),
              lambda m: m.get_srcSystem() == vehicle.sysid)
     if shown is not None:
         show(f"vehicle {vehicle.sysid} ready")
@@ -182,7 +202,7 @@ def arm_when_ready(conn: Any, vehicle: Vehicle, timeout_s: float = 60.0,
             refusal = str(e)
         reasons = _arming_reasons(conn, vehicle, status, t0)
         why = "; ".join(reasons) or refusal
-        if reasons and not all(transient(r) for r in reasons) and status.waiting_for() is None:
+        if reasons and not all(transient(r) for r in reasons) and status.waiting_for(vehicle.ardupilot) is None:
             # (while it still boots or has no position, every refusal is one that passes: "Mode not armable")
             raise VehicleError(f"vehicle {vehicle.sysid} refused to arm: {why}")
         if watch.clock() + ARM_RETRY_S > deadline:

@@ -228,9 +228,10 @@ class MissionRun:
         wait_ready(self.conn, self.vehicle, self.ready_timeout_s, show=lambda text: self.show(text + "\n"))
         self.prepare()
         self.plan_and_upload()
-        self._start_route()
+        self._start_route(fresh=True)
         arm_when_ready(self.conn, self.vehicle, self.arm_timeout_s, show=lambda text: self.show(text + "\n"))
         set_mode(self.conn, self.vehicle, "AUTO")
+        self.started_s = self.sim_time_s  # travel counts from here, not from the first position heard (booting)
 
     def go_to(self, goals: list[tuple[int, int]]) -> None:
         """New goals: once the vehicle is ready, plan from where the rover is, upload, start the route at
@@ -366,10 +367,16 @@ class MissionRun:
             self.log.event("transfer_cut", "warning", "a transfer cut short by the lost link: retried when it is back")
             self.recover_why = self.recover_why or "link back"
 
-    def _start_route(self) -> None:
+    def _start_route(self, fresh: bool = False) -> None:
         """The route just uploaded, from its item 1: ArduPilot keeps its current item (and a completed mission's
-        state) across uploads. `or_later` for a vehicle without DO_SET_MISSION_CURRENT: a resend never drags a
-        rover that has driven on back along the route."""
+        state) across uploads. A vehicle in AUTO whose mission is complete (ArduPilot stops there and stays in
+        AUTO), or any in AUTO for a `fresh` start, is put in HOLD first, so that the AUTO that follows starts
+        the mission (AP_Mission resumes at the current item on entering AUTO; AUTO again changes nothing).
+        `or_later` for a vehicle without DO_SET_MISSION_CURRENT: a resend never drags a rover that has driven
+        on back along the route."""
+        if self.mode == ROVER_MODES["AUTO"] and (fresh or self.complete):
+            set_mode(self.conn, self.vehicle, "HOLD")
+            self.mode = ROVER_MODES["HOLD"]
         self.client.set_current(1, or_later=True)
         self.complete = False
 

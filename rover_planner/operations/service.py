@@ -191,7 +191,7 @@ class PlannerService:
             self._status(self.goto(msg.lat_int / 1e7, msg.lon_int / 1e7)[1])
             return
         lat, lon = (msg.x / 1e7, msg.y / 1e7) if kind == "COMMAND_INT" else (msg.param5, msg.param6)
-        if self.vehicle_conn.status_watch.of(self.vehicle.sysid).waiting_for() is not None:
+        if self.vehicle_conn.status_watch.of(self.vehicle.sysid).waiting_for(self.vehicle.ardupilot) is not None:
             # Planning waits for the vehicle to be ready: tell the GCS it is in hand, so it does not resend.
             self._say(mavlink.MAVLink_command_ack_message(msg.command, mavlink.MAV_RESULT_IN_PROGRESS, 0, 0,
                                                           msg.get_srcSystem(), msg.get_srcComponent()))

@@ -42,6 +42,10 @@ STOPPED, RUNNING, COMPLETE = "stopped", "running", "complete"
 BOOT_S = 2.0  # simulated seconds in INITIALISING (Rover's init_ardupilot)
 READY_S = 5.0  # simulated seconds until the EKF has GPS, an origin and home
 RATE_HZ = LOOP_HZ  # ArduPilot Rover's loop; lock-step grants count in its ticks
+EKF_ALIGNING_FLAGS = 0xA7  # what ArduRover SITL's EKF_STATUS_REPORT says before it uses the GPS (seen, V4.7.0-dev)
+EKF_READY_FLAGS = (mavlink.EKF_ATTITUDE | mavlink.EKF_VELOCITY_HORIZ | mavlink.EKF_VELOCITY_VERT
+                   | mavlink.EKF_POS_HORIZ_REL | mavlink.EKF_POS_HORIZ_ABS | mavlink.EKF_POS_VERT_ABS
+                   | mavlink.EKF_PRED_POS_HORIZ_REL | mavlink.EKF_PRED_POS_HORIZ_ABS)
 LIDAR_SECTORS = 72  # 5 degrees each, as OBSTACLE_DISTANCE carries them
 # One ray along each sector's centre line: the distance then belongs to the sector's own angle,
 # so a planner that places the hit at that angle puts it in the right cell (a sector minimum
@@ -112,6 +116,7 @@ class Simulator:
         self.lidar_angles = (lidar[:, None] + offsets[None, :]).ravel()
         self.t = 0.0
         self.mode = INITIALISING if boot_s > 0 else HOLD
+        self.internal_error = False  # latched, as ArduPilot's AP_InternalError, until a reboot
         self.ready = self.ready_s <= 0  # EKF using GPS, origin and home set
         self.armed = False
         # AP_Mission's state: _nav_cmd.index (0 = none), whether that command is loaded, a copy of it (the
@@ -564,6 +569,8 @@ class Simulator:
         if armed == self.armed:
             return ACCEPTED, ""
         if armed and not force:
+            if self.internal_error:
+                return FAILED, "Arm: Internal errors 0x100000 l:239 flow_of_ctrl"  # AP_Arming::system_checks
             if self.booting:
                 return FAILED, "PreArm: Mode not armable"  # AP_Arming_Rover::mode_checks
             if not self.ready:
@@ -601,6 +608,11 @@ class Simulator:
             return DENIED  # !is_valid_index
         if reset:
             self._reset()
+            if not self.ready:
+                # reset_and_restart resumes the mission at once, in any mode: AR_WPNav::set_desired_location
+                # cannot place it without an EKF origin, and ArduPilot latches INTERNAL_ERROR(flow_of_control)
+                # (AR_WPNav.cpp:239), after which every arming check fails until it reboots.
+                self.internal_error = True
         if not self._set_current_cmd(seq):
             return FAILED
         if reset:
@@ -731,6 +743,11 @@ class Simulator:
             return self._lidar(name, usec)
         if name == "AUTOPILOT_VERSION":
             return self._autopilot_version()
+        if name == "EKF_STATUS_REPORT":
+            # What ArduPilot's EKF3 reports while it aligns (0xa7: attitude, velocities, vertical position, and
+            # constant-position mode) and once it uses the GPS (horizontal position absolute and relative).
+            flags = EKF_READY_FLAGS if self.ready else EKF_ALIGNING_FLAGS
+            return mavlink.MAVLink_ekf_status_report_message(flags, 0.01, 0.01, 0.01, 0.01, 0.0, 0.0)
         return None
 
     def _nav_target(self) -> tuple[float, float] | None:

@@ -29,6 +29,7 @@ DEFAULT_HZ: dict[str, float] = {
     "MISSION_CURRENT": 1.0,
     "SYSTEM_TIME": 1.0,
     "HOME_POSITION": 0.2,
+    "EKF_STATUS_REPORT": 1.0,
     "OBSTACLE_DISTANCE": 10.0,
     "DISTANCE_SENSOR": 10.0,
 }

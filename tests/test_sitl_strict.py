@@ -72,6 +72,20 @@ def test_booted_but_not_ready_refuses_arming_and_sends_no_home():
         assert gcs.recv_match(type="HOME_POSITION", blocking=True, timeout=1.0) is None
 
 
+def test_ekf_reports_no_absolute_position_until_ready_and_a_reset_before_then_latches_an_internal_error():
+    # What ArduRover SITL did to a planner that started its mission too early: DO_SET_MISSION_CURRENT with
+    # reset resumes the mission in any mode, AR_WPNav has no EKF origin to place it, and arming fails from then on.
+    with running_stub(wall_mission(), boot_s=0.0, ready_s=NEVER) as (_, gcs):
+        ekf = wait_for(gcs, "EKF_STATUS_REPORT")
+        assert ekf.flags == 0xA7 and not ekf.flags & mavlink.EKF_POS_HORIZ_ABS
+        assert upload(gcs, [(2.0, 5.0), (6.0, 5.0)]) == mavlink.MAV_MISSION_ACCEPTED
+        assert command(gcs, mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, 1, 1) == mavlink.MAV_RESULT_ACCEPTED
+        result, texts = command_says(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        assert result == mavlink.MAV_RESULT_FAILED and "Arm: Internal errors 0x100000 l:239 flow_of_ctrl" in texts
+    with running_stub(wall_mission(), **NO_BOOT) as (_, gcs):
+        assert wait_for(gcs, "EKF_STATUS_REPORT").flags & mavlink.EKF_POS_HORIZ_ABS
+
+
 def test_boot_then_ready_brings_gps_home_and_arming():
     with running_stub(wall_mission(), speedup=5.0, boot_s=0.5, ready_s=10.0) as (sim, gcs):
         wait_for(gcs, "HEARTBEAT", condition=lambda m: m.custom_mode == HOLD

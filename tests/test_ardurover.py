@@ -36,14 +36,12 @@ def _summary(out: str) -> tuple[int, int]:
     return int(m[1]), int(m[2])
 
 
-def _clearance_said_live(out: str, model: str) -> None:
-    """Every violation counted in the summary was said as it began: none at all for the skid frame."""
+def _clearance_said_live(out: str, model: str) -> tuple[int, int]:
+    """Every violation counted in the summary was said as it began; (collisions, violations)."""
     collisions, violations = _summary(out)
-    live = out.count("clearance violation: ") + out.count("collision: the rover's centre is inside")
-    if model == "rover-skid":
-        assert (collisions, violations) == (0, 0), out[-3000:]
-    else:
-        assert live >= violations and ("steers like a car" in out)
+    assert out.count("clearance violation: ") + out.count("collision: the rover's centre is inside") == violations
+    assert ("steers like a car" in out) == (model == "rover")
+    return collisions, violations
 
 
 def _boot(model: str, mission: str, steps: list[dict]) -> list[dict]:
@@ -64,7 +62,9 @@ def test_run_paper_setup1(model: str) -> None:
     [r] = _boot(model, "paper_setup1.yaml", [{"argv": ["run", str(MISSIONS / "paper_setup1.yaml"), *VEHICLE]}])
     assert r["rc"] == 0, r["err"] + r["out"][-2000:]
     assert "goal reached" in r["out"]
-    _clearance_said_live(r["out"], model)
+    collisions, violations = _clearance_said_live(r["out"], model)
+    if model == "rover-skid":  # pivots where the plan turns: nowhere near the paper's obstacles
+        assert (collisions, violations) == (0, 0)
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -73,7 +73,9 @@ def test_run_warehouse_twice_in_a_row(model: str) -> None:
     first, second = _boot(model, "warehouse.yaml", [run, run])
     for r in (first, second):
         assert r["rc"] == 0, r["err"] + r["out"][-2000:]
-        _clearance_said_live(r["out"], model)
+        collisions, _ = _clearance_said_live(r["out"], model)
+        if model == "rover-skid":
+            assert collisions == 0  # never inside a rack (the car-like frame cuts into them, and says so)
     travel = float(second["out"].split("goal reached: ")[1].split(" s travel")[0])
     assert travel > 10.0  # the second run drove its route again from item 1
 

@@ -103,6 +103,7 @@ def _send_goto(mavutil: Any, goto: dict[str, Any]) -> dict[str, Any]:
     texts: list[str] = []
     t0 = time.monotonic()
     arrived = None
+    last = None
     try:
         deadline = t0 + 60
         while gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5) is None and time.monotonic() < deadline:
@@ -124,12 +125,13 @@ def _send_goto(mavutil: Any, goto: dict[str, Any]) -> dict[str, Any]:
                 acks.append(msg.result)
             elif msg.get_type() == "STATUSTEXT":
                 texts.append(msg.text)
-            elif mavlink.MAV_RESULT_ACCEPTED in acks and \
-                    abs(msg.lat / 1e7 - goto["lat"]) < 3e-6 and abs(msg.lon / 1e7 - goto["lon"]) < 3e-6:
-                arrived = time.monotonic() - sent
+                if msg.text == "Mission Complete" and mavlink.MAV_RESULT_ACCEPTED in acks:
+                    arrived = time.monotonic() - sent  # the vehicle's own word: within its WP_RADIUS
+            else:
+                last = (msg.lat / 1e7, msg.lon / 1e7)
     finally:
         gcs.close()
-    return {"goto_acks": acks, "goto_texts": texts, "goto_arrived_s": arrived}
+    return {"goto_acks": acks, "goto_texts": texts, "goto_arrived_s": arrived, "goto_last": last}
 
 
 def _look(mavutil: Any, seconds: float) -> dict[str, Any]:

@@ -37,9 +37,13 @@ def _summary(out: str) -> tuple[int, int]:
 
 
 def _clearance_said_live(out: str, model: str) -> tuple[int, int]:
-    """Every violation counted in the summary was said as it began; (collisions, violations)."""
+    """Every violation and collision counted in the summary was said as it began; (collisions, violations).
+    A spell is said once as a violation, and again if the centre then goes inside a cell (a collision); one
+    that begins inside is said only as the collision."""
     collisions, violations = _summary(out)
-    assert out.count("clearance violation: ") + out.count("collision: the rover's centre is inside") == violations
+    near, inside = out.count("clearance violation: "), out.count("collision: the rover's centre is inside")
+    assert collisions == inside + out.count("stalled: ")
+    assert near <= violations <= near + inside
     assert ("steers like a car" in out) == (model == "rover")
     return collisions, violations
 

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 from pymavlink import mavutil
@@ -13,6 +15,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from rover_planner.mission.geo import enu_to_geo
 from rover_planner.mission.schema import Mission, parse_mission
+from rover_planner.telemetry.log_reader import LogReader
 from sitl_stub.link import Impairment, Link
 from sitl_stub.sim import RATE_HZ, Requester, Simulator
 
@@ -129,6 +132,7 @@ def upload(gcs: Any, points: list[tuple[float, float]], timeout: float = 30.0, h
     items = [home, *points]
     deadline = time.monotonic() + timeout
     last = 0.0
+    sent_last = False
     while time.monotonic() < deadline:
         if time.monotonic() - last > 1.5:
             gcs.mav.mission_count_send(1, 1, len(items), 0)
@@ -141,11 +145,14 @@ def upload(gcs: Any, points: list[tuple[float, float]], timeout: float = 30.0, h
         if msg.get_type() == "MISSION_ACK":
             if msg.type == mavlink.MAV_MISSION_INVALID_SEQUENCE:
                 continue  # ArduPilot NAKs a duplicate item and carries on
+            if msg.type == mavlink.MAV_MISSION_ERROR and sent_last:
+                continue  # ArduPilot's answer to a late copy of the last item (its ACCEPTED came, or is lost)
             return msg.type
         lat, lon = items[msg.seq]
         frame = mavlink.MAV_FRAME_GLOBAL if msg.seq == 0 else mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
         gcs.mav.mission_item_int_send(1, 1, msg.seq, frame, mavlink.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, 0,
                                       round(lat * 1e7), round(lon * 1e7), 0.0, 0)
+        sent_last |= msg.seq == len(items) - 1
     raise AssertionError("upload did not finish")
 
 
@@ -192,3 +199,10 @@ def run_until(sim: Simulator, done: Callable[[], bool], limit_s: float = 120.0) 
     while not done() and sim.t < limit_s:
         sim.step(1.0 / RATE_HZ)
     assert done(), f"not done after {sim.t:.1f} simulated s"
+
+
+def event_kinds(log: Path) -> list[str]:
+    """The planner's event kinds in `log` so far (an MCAP being written reads as one cut short)."""
+    if not log.exists():
+        return []
+    return [json.loads(m.data)["kind"] for ch, m in LogReader(log).messages() if ch.topic == "/planner/events"]

@@ -7,11 +7,10 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 from conftest import MISSIONS
-from sitl_harness import FLOODER, simulator_thread, wall_mission
+from sitl_harness import FLOODER, event_kinds, simulator_thread, wall_mission
 
 from rover_planner.telemetry.log_reader import LogReader
 from sitl_stub.link import Impairment
@@ -75,13 +74,6 @@ def test_planner_killed_the_stub_holds_or_carries_on_as_fs_gcs_enable_says():
                     proc.kill()
 
 
-def _event_kinds(log: Path) -> list[str]:
-    """The planner's event kinds in `log` so far (an MCAP being written reads as one cut short)."""
-    if not log.exists():
-        return []
-    return [json.loads(m.data)["kind"] for ch, m in LogReader(log).messages() if ch.topic == "/planner/events"]
-
-
 def _stub(port: int) -> subprocess.Popen[str]:
     return subprocess.Popen([sys.executable, "-m", "sitl_stub", "--mission", str(MISSIONS / "paper_setup1.yaml"),
                              "--connect", f"udpin:127.0.0.1:{port}", "--speedup", "2"],
@@ -100,7 +92,7 @@ def test_stub_killed_and_restarted_mid_mission_the_planner_starts_again_from_the
         # Killed once the mission is under way: the log (flushed every second) holds the upload, then grows
         # by a few seconds of driving.
         deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and "upload" not in _event_kinds(log):
+        while time.monotonic() < deadline and "upload" not in event_kinds(log):
             time.sleep(0.2)
         uploaded = log.stat().st_size
         while time.monotonic() < deadline and log.stat().st_size < uploaded + 30_000:
@@ -117,7 +109,7 @@ def test_stub_killed_and_restarted_mid_mission_the_planner_starts_again_from_the
                 p.wait(timeout=10)
     assert proc.returncode == 0, err
     assert "mission re-uploaded, armed, AUTO" in out and "goal reached" in out
-    kinds = _event_kinds(log)
+    kinds = event_kinds(log)
     assert "reboot" in kinds and kinds.index("reboot") < len(kinds) - 1 and kinds[-2:] == ["goal", "done"]
 
 

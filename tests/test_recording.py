@@ -22,6 +22,7 @@ import pytest
 from conftest import MISSIONS
 from mcap.reader import make_reader
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from sitl_harness import event_kinds
 
 from rover_planner.mavlink.mavlink_json import message_json
 from rover_planner.operations.sitl_process import SitlProcess
@@ -218,8 +219,12 @@ def _run_recording(log: Path):
     proc = subprocess.Popen([sys.executable, "-m", "rover_planner", "run", str(MISSION), "--connect", sitl.url,
                              "--log", str(log)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
+        # Driving: the log (flushed every second) holds the upload, then grows by a few seconds of it.
         deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and (not log.exists() or log.stat().st_size < 40_000):
+        while time.monotonic() < deadline and "upload" not in event_kinds(log):
+            time.sleep(0.2)
+        uploaded = log.stat().st_size if log.exists() else 0
+        while time.monotonic() < deadline and log.stat().st_size < uploaded + 40_000:
             time.sleep(0.2)
         yield proc
     finally:

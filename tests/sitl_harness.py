@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -206,3 +208,34 @@ def event_kinds(log: Path) -> list[str]:
     if not log.exists():
         return []
     return [json.loads(m.data)["kind"] for ch, m in LogReader(log).messages() if ch.topic == "/planner/events"]
+
+
+@contextmanager
+def serving(mission_file: Path, vehicle_port: int, *log: str, gcs_sysid: int = 255) -> Iterator[tuple[Any, Any]]:
+    """`rover-planner serve` between the stub on `vehicle_port` and a pymavlink GCS (sysid `gcs_sysid`), once
+    the GCS hears the vehicle through it; `log`: its --log/--no-log arguments (default --no-log). Ends with
+    SIGTERM, a bounded wait (the process's returncode then tells how it stopped) and the GCS closed."""
+    from rover_planner.operations.sitl_process import free_udp_port
+
+    gcs_port = free_udp_port()
+    service = subprocess.Popen([sys.executable, "-m", "rover_planner", "serve", "--mission", str(mission_file),
+                                "--vehicle", f"udpout:127.0.0.1:{vehicle_port}", "--gcs",
+                                f"udpin:127.0.0.1:{gcs_port}", *(log or ["--no-log"])],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{gcs_port}", source_system=gcs_sysid, source_component=190,
+                                     dialect="ardupilotmega")
+    try:
+        deadline = time.monotonic() + 60
+        while gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5) is None:
+            gcs.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            assert time.monotonic() < deadline and service.poll() is None, "no vehicle heartbeat through serve"
+        yield service, gcs
+    finally:
+        service.terminate()
+        try:
+            service.communicate(timeout=20)
+        finally:
+            if service.poll() is None:
+                service.kill()
+                service.wait(timeout=10)
+        gcs.close()

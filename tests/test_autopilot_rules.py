@@ -12,15 +12,13 @@ import sys
 import time
 from pathlib import Path
 
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from sitl_harness import WALL_MISSION, simulator_thread, wall_mission
+from sitl_harness import WALL_MISSION, serving, simulator_thread, wall_mission
 
 from rover_planner.mavlink.lockstep import LockStep
 from rover_planner.mavlink.vehicle_commands import connect, wait_vehicle
 from rover_planner.mavlink.vehicle_status import arm_when_ready, status_watch, wait_ready
 from rover_planner.mission.geo import enu_to_geo
-from rover_planner.operations.sitl_process import free_udp_port
 from rover_planner.telemetry.log_reader import LogReader
 from sitl_stub.sim import AUTO
 
@@ -98,38 +96,19 @@ def test_serve_go_to_right_after_boot_waits_then_drives(tmp_path: Path) -> None:
     path.write_text(WALL_MISSION)
     mission = wall_mission()
     # No position for 30 simulated seconds (6 s here): the go-to surely comes while the vehicle is not ready.
-    with simulator_thread(mission, **{**BOOTED, "lockstep": False, "ready_s": 30.0}, speedup=5.0) as sim:
-        gcs_port = free_udp_port()
-        service = subprocess.Popen([sys.executable, "-m", "rover_planner", "serve", "--mission", str(path),
-                                    "--vehicle", f"udpout:127.0.0.1:{sim.link.address[1]}", "--gcs",
-                                    f"udpin:127.0.0.1:{gcs_port}", "--no-log"],
-                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{gcs_port}", source_system=250, source_component=190,
-                                         dialect="ardupilotmega")
-        try:
-            deadline = time.monotonic() + 60
-            while gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5) is None:
-                gcs.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-                assert time.monotonic() < deadline and service.poll() is None, "no vehicle heartbeat through serve"
-            target = enu_to_geo(mission.origin, 8.25, 5.25)
-            gcs.mav.command_int_send(1, 1, mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_CMD_DO_REPOSITION, 0, 0, -1,
-                                     0, 0, float("nan"), round(target.lat * 1e7), round(target.lon * 1e7), 0.0)
-            results = []
-            deadline = time.monotonic() + 60
-            while time.monotonic() < deadline and mavlink.MAV_RESULT_ACCEPTED not in results:
-                ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
-                if ack is not None and ack.command == mavlink.MAV_CMD_DO_REPOSITION:
-                    results.append(ack.result)
-            while math.hypot(sim.vehicle.x - 8.25, sim.vehicle.y - 5.25) > 0.5 and time.monotonic() < deadline:
-                gcs.recv_match(blocking=True, timeout=0.2)
-            arrived = math.hypot(sim.vehicle.x - 8.25, sim.vehicle.y - 5.25) <= 0.5
-        finally:
-            service.terminate()
-            try:
-                service.communicate(timeout=20)
-            finally:
-                if service.poll() is None:
-                    service.kill()
-            gcs.close()
+    with simulator_thread(mission, **{**BOOTED, "lockstep": False, "ready_s": 30.0}, speedup=5.0) as sim, \
+            serving(path, sim.link.address[1], gcs_sysid=250) as (_, gcs):
+        target = enu_to_geo(mission.origin, 8.25, 5.25)
+        gcs.mav.command_int_send(1, 1, mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_CMD_DO_REPOSITION, 0, 0, -1,
+                                 0, 0, float("nan"), round(target.lat * 1e7), round(target.lon * 1e7), 0.0)
+        results = []
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and mavlink.MAV_RESULT_ACCEPTED not in results:
+            ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
+            if ack is not None and ack.command == mavlink.MAV_CMD_DO_REPOSITION:
+                results.append(ack.result)
+        while math.hypot(sim.vehicle.x - 8.25, sim.vehicle.y - 5.25) > 0.5 and time.monotonic() < deadline:
+            gcs.recv_match(blocking=True, timeout=0.2)
+        arrived = math.hypot(sim.vehicle.x - 8.25, sim.vehicle.y - 5.25) <= 0.5
     assert results == [mavlink.MAV_RESULT_IN_PROGRESS, mavlink.MAV_RESULT_ACCEPTED]
     assert arrived and sim.armed

@@ -3,15 +3,11 @@
 from __future__ import annotations
 
 import math
-import socket
-import subprocess
-import sys
 import threading
 import time
 
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from sitl_harness import WALL_MISSION, command, wait_for
+from sitl_harness import WALL_MISSION, command, serving, wait_for
 
 from rover_planner.mission.geo import enu_to_geo
 from rover_planner.mission.schema import parse_mission
@@ -28,42 +24,23 @@ def test_goto_is_planned_uploaded_and_driven(tmp_path):
     sim = Simulator(mission, link, speedup=10.0)
     thread = threading.Thread(target=sim.run, daemon=True)
     thread.start()
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        gcs_port = s.getsockname()[1]
-    service = subprocess.Popen([sys.executable, "-m", "rover_planner", "serve", "--mission", str(mission_file),
-                                "--vehicle", f"udpout:127.0.0.1:{link.address[1]}", "--gcs",
-                                f"udpin:127.0.0.1:{gcs_port}", "--log", str(tmp_path / "serve.mcap")],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{gcs_port}", source_system=255, source_component=190,
-                                     dialect="ardupilotmega")
     try:
-        deadline = time.monotonic() + 60
-        while gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5) is None:
-            gcs.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-            assert time.monotonic() < deadline and service.poll() is None, "no vehicle heartbeat through serve"
-        # Through the service, like any GCS: arm, then a go-to behind the hidden wall's near side.
-        assert command(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mavlink.MAV_RESULT_ACCEPTED
-        target = enu_to_geo(mission.origin, 10.25, 8.25)
-        gcs.mav.command_int_send(1, 1, mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0,
-                                 float("nan"), round(target.lat * 1e7), round(target.lon * 1e7), 0.0)
-        ack = wait_for(gcs, "COMMAND_ACK", timeout=30,
-                       condition=lambda m: m.command == mavlink.MAV_CMD_DO_REPOSITION)
-        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
-        text = wait_for(gcs, "STATUSTEXT", timeout=10, condition=lambda m: m.text.startswith("route:"))
-        assert "waypoints" in text.text and "turns" in text.text
-        deadline = time.monotonic() + 60
-        while math.hypot(sim.vehicle.x - 10.25, sim.vehicle.y - 8.25) > 0.5 and time.monotonic() < deadline:
-            gcs.recv_match(blocking=True, timeout=0.2)
-        assert math.hypot(sim.vehicle.x - 10.25, sim.vehicle.y - 8.25) <= 0.5 and sim.collisions == 0
+        with serving(mission_file, link.address[1], "--log", str(tmp_path / "serve.mcap")) as (service, gcs):
+            # Through the service, like any GCS: arm, then a go-to behind the hidden wall's near side.
+            assert command(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mavlink.MAV_RESULT_ACCEPTED
+            target = enu_to_geo(mission.origin, 10.25, 8.25)
+            gcs.mav.command_int_send(1, 1, mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0,
+                                     float("nan"), round(target.lat * 1e7), round(target.lon * 1e7), 0.0)
+            ack = wait_for(gcs, "COMMAND_ACK", timeout=30,
+                           condition=lambda m: m.command == mavlink.MAV_CMD_DO_REPOSITION)
+            assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+            text = wait_for(gcs, "STATUSTEXT", timeout=10, condition=lambda m: m.text.startswith("route:"))
+            assert "waypoints" in text.text and "turns" in text.text
+            deadline = time.monotonic() + 60
+            while math.hypot(sim.vehicle.x - 10.25, sim.vehicle.y - 8.25) > 0.5 and time.monotonic() < deadline:
+                gcs.recv_match(blocking=True, timeout=0.2)
+            assert math.hypot(sim.vehicle.x - 10.25, sim.vehicle.y - 8.25) <= 0.5 and sim.collisions == 0
     finally:
-        service.terminate()
-        try:
-            service.communicate(timeout=20)
-        finally:
-            if service.poll() is None:
-                service.kill()
-        gcs.close()
         sim.stop()
         thread.join(timeout=10)
         link.close()

@@ -75,7 +75,7 @@ def _close_recorder(rec: Recorder | None) -> None:
 
 def cmd_upload(args: argparse.Namespace) -> int:
     from rover_planner.mavlink.mission_protocol import MissionClient, mission_items
-    from rover_planner.mavlink.vehicle_commands import ROVER_MODES, mission_start, set_mode
+    from rover_planner.mavlink.vehicle_commands import ROVER_MODES, mission_start
     from rover_planner.mavlink.vehicle_status import arm_when_ready, wait_ready
     from rover_planner.operations.drive import vehicle_link
     from rover_planner.telemetry.run_log import RunLog
@@ -103,9 +103,7 @@ def cmd_upload(args: argparse.Namespace) -> int:
                           seconds=report.seconds, bytes=report.bytes)
             print(text)
             if args.start:
-                if conn.status_watch.of(vehicle.sysid).mode == ROVER_MODES["AUTO"]:
-                    set_mode(conn, vehicle, "HOLD")  # so that AUTO starts the new mission (see _start_route)
-                client.set_current(1)  # ArduPilot would resume the new mission at its old current item
+                client.start_over(leave_auto=conn.status_watch.of(vehicle.sysid).mode == ROVER_MODES["AUTO"])
                 arm_when_ready(conn, vehicle, args.arm_timeout, show=print)
                 mission_start(conn, vehicle)
                 print("armed, mission started from item 1 (AUTO)")

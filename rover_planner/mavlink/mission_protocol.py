@@ -24,7 +24,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from rover_planner.common.errors import MissionTransferError, VehicleError
 from rover_planner.mavlink.lockstep import link_clock, pause, recv
-from rover_planner.mavlink.vehicle_commands import CommandRefused, Vehicle, command
+from rover_planner.mavlink.vehicle_commands import CommandRefused, Vehicle, command, set_mode
 from rover_planner.mission.geo import GeoPoint
 
 TIMEOUT_S = 1.5
@@ -240,6 +240,15 @@ class MissionClient:
                           lambda m: m.seq == seq or (or_later and m.seq > seq)) is not None:
                 return
         raise MissionTransferError(f"vehicle {self.target[0]} did not make item {seq} current")
+
+    def start_over(self, leave_auto: bool, or_later: bool = False) -> None:
+        """Make the mission just uploaded start from item 1 at the next AUTO. ArduPilot keeps its current item
+        (and a completed mission's state) across uploads, and stays in AUTO at "Mission Complete", where AUTO
+        again changes nothing: `leave_auto` (the vehicle is in AUTO and must start afresh) puts it in HOLD
+        first, so that entering AUTO resumes at item 1 (AP_Mission::start_or_resume)."""
+        if leave_auto:
+            set_mode(self.conn, Vehicle(self.target[0], self.target[1], 0, 0), "HOLD")
+        self.set_current(1, or_later)
 
     def download(self) -> list[MissionItem]:
         """The vehicle's mission, item by item; raises MissionTransferError when it goes silent."""

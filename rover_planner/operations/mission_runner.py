@@ -368,16 +368,13 @@ class MissionRun:
             self.recover_why = self.recover_why or "link back"
 
     def _start_route(self, fresh: bool = False) -> None:
-        """The route just uploaded, from its item 1: ArduPilot keeps its current item (and a completed mission's
-        state) across uploads. A vehicle in AUTO whose mission is complete (ArduPilot stops there and stays in
-        AUTO), or any in AUTO for a `fresh` start, is put in HOLD first, so that the AUTO that follows starts
-        the mission (AP_Mission resumes at the current item on entering AUTO; AUTO again changes nothing).
-        `or_later` for a vehicle without DO_SET_MISSION_CURRENT: a resend never drags a rover that has driven
-        on back along the route."""
-        if self.mode == ROVER_MODES["AUTO"] and (fresh or self.complete):
-            set_mode(self.conn, self.vehicle, "HOLD")
+        """The route just uploaded, from its item 1 (MissionClient.start_over): out of AUTO first for a `fresh`
+        start or a completed mission. `or_later` for a vehicle without DO_SET_MISSION_CURRENT: a resend never
+        drags a rover that has driven on back along the route."""
+        leave = self.mode == ROVER_MODES["AUTO"] and (fresh or self.complete)
+        self.client.start_over(leave, or_later=True)
+        if leave:
             self.mode = ROVER_MODES["HOLD"]
-        self.client.set_current(1, or_later=True)
         self.complete = False
 
     def _ended_early(self) -> None:

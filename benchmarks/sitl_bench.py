@@ -36,7 +36,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 def drive(mission, plan, seconds: float, recorder: Recorder | None) -> tuple[float, Simulator, Link]:
     link = Link("udpout:127.0.0.1:14599", recorder=recorder)  # nobody listens: the kernel drops the packets
-    sim = Simulator(mission, link, speedup=float("inf"))
+    sim = Simulator(mission, link, speedup=float("inf"), boot_s=0.0, ready_s=0.0)  # booted: speed, not boot
     gcs = Requester(("127.0.0.1", 14599), 255, 190)
     sim.missions.handle(mavlink.MAVLink_mission_count_message(1, 1, len(plan.waypoints), 0), gcs)
     for seq, w in enumerate(plan.waypoints):

@@ -38,7 +38,7 @@ MAVPROXY = next((str(p) for p in [Path(sys.executable).parent / "mavproxy.py"] i
 def stub(loss: float, seed: int) -> tuple[Simulator, Link, threading.Thread]:
     mission = load_mission(REPO / "missions" / "warehouse.yaml")
     link = Link("udpin:127.0.0.1:0", impairment=Impairment(loss=loss), seed=seed)
-    sim = Simulator(mission, link, speedup=1.0)
+    sim = Simulator(mission, link, speedup=1.0, boot_s=0.0, ready_s=0.0)  # booted: the upload is what is timed
     thread = threading.Thread(target=sim.run, daemon=True)
     thread.start()
     return sim, link, thread

@@ -11,4 +11,5 @@ map:
 start: [0, 0]
 goal: [7, 6]
 planner: {algorithm: amended, connectivity: 4, turn_cost_m: auto}
-vehicle: {radius_m: 0.3, speed_m_s: 1.0, accel_m_s2: 1.0, pivot_rate_deg_s: 60, wp_radius_m: 0.3}
+# tracking_m 0: routes may run beside the walls, as in the paper's figures.
+vehicle: {radius_m: 0.3, speed_m_s: 1.0, accel_m_s2: 1.0, pivot_rate_deg_s: 60, wp_radius_m: 0.3, tracking_m: 0}

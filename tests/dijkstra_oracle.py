@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -32,27 +33,38 @@ def move_allowed(blocked: np.ndarray, x: int, y: int, dx: int, dy: int) -> bool:
     return not (dx and dy and (blocked[y, nx] or blocked[ny, x]))
 
 
+Price = Callable[[float], float]  # degrees of heading change -> cells
+
+
 def oracle_cost(
     blocked: np.ndarray,
     start: tuple[int, int],
     goal: tuple[int, int],
     connectivity: int,
-    turn_cost: float,
+    turn_cost: float | Price,
     start_heading: float | None,
+    start_turn: Price | None = None,
+    cell_cost: np.ndarray | None = None,
 ) -> float | None:
-    """Least `length + turn_cost * heading change / 90` from start to goal, in cells."""
-    return oracle_tour_cost(blocked, start, [goal], connectivity, turn_cost, start_heading)
+    """Least `length + turn_cost * heading change / 90` from start to goal, in cells; or, with a
+    function `turn_cost`, length plus its price of each heading change (`start_turn` pricing the
+    first one off the start heading), plus `cell_cost[y, x]` for every cell entered."""
+    return oracle_tour_cost(blocked, start, [goal], connectivity, turn_cost, start_heading, start_turn, cell_cost)
 
 def oracle_tour_cost(
     blocked: np.ndarray,
     start: tuple[int, int],
     goals: list[tuple[int, int]],
     connectivity: int,
-    turn_cost: float,
+    turn_cost: float | Price,
     start_heading: float | None,
+    start_turn: Price | None = None,
+    cell_cost: np.ndarray | None = None,
 ) -> float | None:
     """Least cost of a route visiting `goals` in order: Dijkstra over (cell, heading, goals done)."""
     dirs = DIRS4 if connectivity == 4 else DIRS8
+    price = turn_cost if callable(turn_cost) else (lambda degrees: turn_cost * degrees / 90.0)
+    first_price = start_turn or price
 
     def done_after(x: int, y: int, done: int) -> int:
         while done < len(goals) and goals[done] == (x, y):
@@ -72,7 +84,9 @@ def oracle_tour_cost(
             if not move_allowed(blocked, x, y, dx, dy):
                 continue
             b = _bearing(dx, dy)
-            nc = c + math.hypot(dx, dy) + (0.0 if hd is None else turn_cost * _turn(hd, b) / 90.0)
+            first = (x, y) == start and c == 0.0 and hd == start_heading
+            turn = 0.0 if hd is None else (first_price if first else price)(_turn(hd, b))
+            nc = c + math.hypot(dx, dy) + turn + (0.0 if cell_cost is None else cell_cost[y + dy, x + dx])
             nd = done_after(x + dx, y + dy, done)
             key = (x + dx, y + dy, b, nd)
             if nc < best.get(key, math.inf) - 1e-12:

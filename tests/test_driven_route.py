@@ -76,7 +76,9 @@ def test_a_jog_shorter_than_wp_radius_is_driven_clear_by_the_stub():
     """The soak's collision: south past a pillar, the turning points jog one cell (0.25 m = WP_RADIUS);
     the stub counts the jog reached at once and cuts from its start to the next turn into the pillar."""
     mission = load_mission(str(WAREHOUSE))
-    mission = replace(mission, world=mission.grid, start=(89, 113), start_heading=180.0, goals=[(92, 74)])
+    # The paper's cost and no tracking margin: the route the soak planned, hugging the pillar.
+    mission = replace(mission, world=mission.grid, start=(89, 113), start_heading=180.0, goals=[(92, 74)],
+                      planner=replace(mission.planner, cost="paper"), vehicle=replace(mission.vehicle, tracking_m=0.0))
     plan = plan_route(mission.grid, mission.start, mission.goals, mission.start_heading, mission.planner,
                       mission.vehicle)
     corners = turning_point_indices(plan.cells)

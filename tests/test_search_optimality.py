@@ -11,8 +11,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from rover_planner.planning.amended_astar import AmendedAStar, amended_astar
-from rover_planner.planning.astar import astar
+from rover_planner.planning.astar import AStar, astar
+from rover_planner.planning.moves import neighbourhood
 from rover_planner.planning.route import route_metrics
+from rover_planner.planning.turn_cost import PivotModel, TurnCosts
 
 
 @st.composite
@@ -104,3 +106,69 @@ def test_amended_tour_matches_oracle(problem, more_goals, connectivity, turn_cos
     assert i == len(goals)
     assert_valid_route(blocked, result.cells, start, goals[-1])
     assert math.isclose(route_metrics(result.cells, 1.0, turn_cost, start_heading).cost_m, expected, abs_tol=1e-9)
+
+
+pivot_models = st.builds(
+    PivotModel,
+    speed_m_s=st.sampled_from([0.5, 1.5, 3.0]),
+    accel_m_s2=st.sampled_from([0.5, 1.0, 2.0]),
+    pivot_rate_deg_s=st.sampled_from([30.0, 60.0, 120.0]),
+    pivot_angle_deg=st.sampled_from([0.0, 30.0, 60.0, 100.0, 150.0]),
+    pivot_delay_s=st.sampled_from([0.0, 0.5]),
+)
+
+
+def _prices(model: PivotModel, resolution: float) -> tuple:
+    per_s = model.speed_m_s / resolution
+    return (lambda d: per_s * float(model.lost_s(d))), (lambda d: per_s * float(model.start_s(d)))
+
+
+@given(
+    grid_problems(),
+    st.lists(st.tuples(st.integers(0, 8), st.integers(0, 8)), max_size=2),
+    st.sampled_from([4, 8]),
+    pivot_models,
+    st.sampled_from([0.25, 1.0]),
+    st.one_of(st.none(), st.sampled_from([0.0, 90.0, 45.0, 200.5])),
+)
+def test_time_cost_tours_match_oracle(problem, more_goals, connectivity, model, resolution, start_heading):
+    # The travel-time cost (pivots above WP_PIVOT_ANGLE, corners driven through) is not linear in the
+    # degrees turned: the dominance margin and the turn bound must stay exact for it too.
+    blocked, start, goal = problem
+    h, w = blocked.shape
+    goals = [goal] + [(x % w, y % h) for x, y in more_goals]
+    for gx, gy in goals:
+        blocked[gy, gx] = False
+    turn, first = _prices(model, resolution)
+    expected = oracle_tour_cost(blocked, start, goals, connectivity, turn, start_heading, first)
+    turns = TurnCosts.travel_time(neighbourhood(connectivity), model, resolution)
+    planner = AmendedAStar(blocked, connectivity, turns)
+    result, reached = planner.plan_tour(start, goals, start_heading)
+    if expected is None:
+        assert result is None and reached < len(goals)
+        return
+    assert result is not None and reached == len(goals)
+    assert math.isclose(result.cost, expected, rel_tol=1e-9, abs_tol=1e-9)
+    assert_valid_route(blocked, result.cells, start, goals[-1])
+    if len(goals) == 1:
+        single = planner.plan(start, goal, start_heading)
+        assert single is not None and math.isclose(single.cost, expected, rel_tol=1e-9, abs_tol=1e-9)
+
+
+@given(grid_problems(), st.sampled_from([4, 8]), st.sampled_from([0.0, 2.5]), st.integers(0, 2**31 - 1))
+def test_cell_costs_match_oracle(problem, connectivity, turn_cost, seed):
+    # The soft clearance margin: a cost paid on entering each cell, for astar and amended alike.
+    blocked, start, goal = problem
+    cell_cost = np.random.default_rng(seed).choice([0.0, 0.5, 3.0], size=blocked.shape)
+    for algorithm in ("astar", "amended"):
+        tc = 0.0 if algorithm == "astar" else turn_cost
+        expected = oracle_cost(blocked, start, goal, connectivity, tc, None, cell_cost=cell_cost)
+        if algorithm == "astar":
+            result = AStar(blocked, connectivity, cell_cost=cell_cost).plan(start, goal)
+        else:
+            result = AmendedAStar(blocked, connectivity, turn_cost, cell_cost=cell_cost).plan(start, goal)
+        if expected is None:
+            assert result is None
+            continue
+        assert result is not None and math.isclose(result.cost, expected, abs_tol=1e-9)
+        assert_valid_route(blocked, result.cells, start, goal)

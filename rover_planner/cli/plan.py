@@ -31,6 +31,7 @@ def plan_json(mission: Mission, plan: Plan) -> dict:
         "source": mission.source,
         "algorithm": plan.algorithm,
         "connectivity": plan.connectivity,
+        "cost_model": plan.cost,
         "turn_cost_m": plan.turn_cost_m,
         "resolution_m": mission.grid.resolution,
         "length_m": m.length_m,
@@ -55,8 +56,10 @@ def _summary(mission: Mission, plan: Plan, auto: bool) -> str:
     g, m = mission.grid, plan.metrics
     lines = [
         f"mission {mission.name} ({mission.source}): {g.width}x{g.height} cells of {g.resolution} m",
-        f"{plan.algorithm}, {plan.connectivity}-connected, turn cost {plan.turn_cost_m:.2f} m"
-        + (" (auto, from the vehicle's pivot time)" if auto else ""),
+        f"{plan.algorithm}, {plan.connectivity}-connected, "
+        + (f"cost: travel time (a 90-degree pivot loses what {plan.turn_cost_m:.2f} m of driving takes)"
+           if plan.cost == "time" else
+           f"turn cost {plan.turn_cost_m:.2f} m" + (" (auto, from the vehicle's pivot time)" if auto else "")),
         f"route: {m.length_m:.2f} m, {m.turns} turn{'' if m.turns == 1 else 's'} ({m.heading_change_deg:.0f} deg), "
         f"cost {m.cost_m:.2f} m, "
         f"{len(plan.waypoints)} waypoints",

@@ -41,6 +41,7 @@ class Plan:
     algorithm: str
     connectivity: int
     turn_cost_m: float
+    cost: str  # the cost model: time or paper
     cells: np.ndarray
     metrics: RouteMetrics
     waypoints: list[Waypoint]
@@ -56,14 +57,16 @@ def plan_mission(
     connectivity: int | None = None,
     turn_cost_m: float | str | None = None,
 ) -> Plan:
-    """Plan `mission`, optionally overriding its algorithm, connectivity and turn cost
-    (metres, or "auto" for the vehicle's pivot cost; None keeps the mission's)."""
+    """Plan `mission`, optionally overriding its algorithm, connectivity and turn cost (metres, which
+    means the paper's linear cost; "auto" for the vehicle's pivot cost; None keeps the mission's)."""
     t0 = time.perf_counter()
     turn = mission.planner.turn_cost_m if turn_cost_m is None else None if turn_cost_m == "auto" else turn_cost_m
     settings = replace(
         mission.planner,
         algorithm=algorithm or mission.planner.algorithm,
         connectivity=connectivity or mission.planner.connectivity,
+        # A turn cost in metres is the paper's linear one.
+        cost="paper" if isinstance(turn_cost_m, float | int) else mission.planner.cost,
         turn_cost_m=turn,
     )
     if settings.heuristic == "manhattan" and settings.connectivity == 8:
@@ -74,7 +77,8 @@ def plan_mission(
     points = cells[route.marks]
     geo = cells_to_geo(mission.origin, points, mission.grid.resolution)
     waypoints = [Waypoint(int(x), int(y), p.lat, p.lon) for (x, y), p in zip(points.tolist(), geo, strict=True)]
-    return Plan(settings.algorithm, settings.connectivity, route.turn_cost_m, cells, metrics, waypoints, route.expanded,
+    return Plan(settings.algorithm, settings.connectivity, route.turn_cost_m, route.cost, cells, metrics, waypoints,
+                route.expanded,
                 (time.perf_counter() - t0) * 1000.0, route.drive)
 
 

@@ -30,6 +30,7 @@ from rover_planner.mission.map_files import load_movingai, load_ros_map, parse_a
 from rover_planner.planning.grid import MAX_CELLS, GridMap
 from rover_planner.planning.settings import ALGORITHMS, PlannerSettings, VehicleSettings
 from rover_planner.planning.shapes import circle_mask, polygon_mask, rect_mask, segment_mask
+from rover_planner.planning.turn_cost import COSTS
 
 Cell = tuple[int, int]
 
@@ -282,21 +283,27 @@ def parse_mission(text: str, source: str, base: Path | None = None) -> Mission:
     key = "goal" if r.has("goal") else "goals"
     goals = [_cell(r, key if r.has("goal") else f"goals[{i}]", g, grid) for i, g in enumerate(raw_goals)]
 
-    p = r.sub("planner", {"algorithm", "connectivity", "turn_cost_m", "heuristic", "max_planning_time_s",
-                          "max_expansions"})
+    p = r.sub("planner", {"algorithm", "connectivity", "cost", "turn_cost_m", "heuristic", "margin_cost",
+                          "max_planning_time_s", "max_expansions"})
     turn = p.data.get("turn_cost_m", "auto")
+    # A turn cost in metres is the paper's linear one: it makes `paper` the default cost model.
+    cost = p.text("cost", "time" if turn == "auto" else "paper", choices=COSTS)
+    if cost == "time" and turn != "auto":
+        raise p.fail("turn_cost_m", "applies to cost: paper; the time cost takes its turns from the vehicle")
     planner = PlannerSettings(
         algorithm=p.text("algorithm", "amended", choices=ALGORITHMS),
         connectivity=p.integer("connectivity", 4, choices=(4, 8)),
+        cost=cost,
         turn_cost_m=None if turn == "auto" else p.number("turn_cost_m", lo=0.0),
         heuristic=p.text("heuristic", "auto", choices=("auto", "euclidean", "manhattan", "octile")),
+        margin_cost=p.number("margin_cost", 2.0, lo=0.0),
         max_planning_time_s=p.number("max_planning_time_s", 30.0, positive=True),
         max_expansions=p.integer("max_expansions", 50_000_000),
     )
     if planner.heuristic == "manhattan" and planner.connectivity == 8:
         raise p.fail("heuristic", "over-estimates on 8-connected grids; use octile or auto")
     v = r.sub("vehicle", {"radius_m", "speed_m_s", "accel_m_s2", "pivot_rate_deg_s", "pivot_angle_deg",
-                          "pivot_delay_s", "wp_radius_m"})
+                          "pivot_delay_s", "wp_radius_m", "tracking_m"})
     vehicle = VehicleSettings(
         radius_m=v.number("radius_m", 0.0, lo=0.0),
         speed_m_s=v.number("speed_m_s", 2.0, positive=True),
@@ -305,6 +312,7 @@ def parse_mission(text: str, source: str, base: Path | None = None) -> Mission:
         pivot_angle_deg=v.number("pivot_angle_deg", 60.0, lo=0.0, hi=180.0),
         pivot_delay_s=v.number("pivot_delay_s", 0.0, lo=0.0),
         wp_radius_m=v.number("wp_radius_m", positive=True) if v.has("wp_radius_m") else None,
+        tracking_m=v.number("tracking_m", 0.3, lo=0.0),
     )
     name = r.text("name", Path(source).stem)
     if r.has("description"):

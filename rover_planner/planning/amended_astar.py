@@ -6,12 +6,14 @@ depends on how a cell was entered, and the search loses optimality. Here each
 state is a (cell, heading) pair, so p is exact:
 
 - g(n): route length to n, in cells;
-- p(n): ``turn_cost * heading change so far / 90``, a 90-degree turn costing one
-  `turn_cost`, a U-turn two, a 45-degree change half; with a given start heading
-  the first rotation counts;
-- h(n): a consistent lower bound on the rest: distance to the goal plus
-  ``turn_cost * T / 90``, where T is the least heading change any route from n's
-  heading must still make. T comes from a table over the goal's *quadrant*
+- p(n): the heading changes so far, priced by turn_cost.py: the paper's
+  ``turn_cost * degrees / 90`` (a 90-degree turn costing one `turn_cost`, a U-turn
+  two, a 45-degree change half), or the time each change loses the rover (a pivot
+  stops, turns and restarts; a gentle corner is driven through), as cells driven in
+  that time; with a given start heading the first rotation counts;
+- h(n): a consistent lower bound on the rest: distance to the goal plus the least
+  cost of T degrees of heading change, where T is the least heading change any route
+  from n's heading must still make. T comes from a table over the goal's *quadrant*
   (sign of dx, dy and, 8-connected, which of |dx|, |dy| is larger): the moves a
   route uses must positively span the goal offset, and T is the cheapest sweep
   of headings from the current one that visits such a set. This is the paper's
@@ -19,7 +21,7 @@ state is a (cell, heading) pair, so p is exact:
 
 Two exact reductions keep the 4x (or 8x) state space affordable: a state is pruned
 when the rover can already stand in the same cell facing another way for less than
-that g minus the turn on the spot between the two (it is dominated), and ties on f
+that g minus the most any next move costs more from there (it is dominated), and ties on f
 go to the deepest state (the search core's radix heap pops equal keys last-in
 first-out). Tours over several goals are solved exactly by dynamic programming over
 the arrival heading at each goal (`plan_tour`).
@@ -35,75 +37,13 @@ Example:
 from __future__ import annotations
 
 import time
-from functools import lru_cache
-from itertools import combinations
 
 import numpy as np
 
 from rover_planner.planning.astar import heuristic_kind
-from rover_planner.planning.moves import Neighbourhood, angle_between, neighbourhood
-from rover_planner.planning.search_core import N_CLASSES, SearchLimits, SearchResult, SearchWorkspace, offset_class
-
-
-def _sweep_deg(heading: float, targets: list[float]) -> float:
-    """Least total rotation that starts at `heading` and faces every target heading once."""
-    cw = [(t - heading) % 360.0 for t in targets]
-    ccw = [(heading - t) % 360.0 for t in targets]
-    best = np.inf
-    # The headings faced form an arc: a degrees clockwise and b counter-clockwise of the start.
-    for a in [0.0, *cw]:
-        for b in [0.0, *ccw]:
-            if all(c <= a or w <= b for c, w in zip(cw, ccw, strict=True)):
-                best = min(best, 2 * a + b, a + 2 * b)
-    return float(best)
-
-
-def _in_cone(v: tuple[int, int], gens: list[tuple[int, int]]) -> bool:
-    """Whether v is a non-negative combination of `gens` (two suffice in the plane)."""
-    if v == (0, 0):
-        return True
-    for sx, sy in gens:
-        if sx * v[1] - sy * v[0] == 0 and sx * v[0] + sy * v[1] > 0:
-            return True
-    for (ax, ay), (bx, by) in combinations(gens, 2):
-        c = ax * by - ay * bx
-        if c != 0 and (v[0] * by - v[1] * bx) / c >= 0 and (ax * v[1] - ay * v[0]) / c >= 0:
-            return True
-    return False
-
-
-def _representative(cls: int) -> tuple[int, int] | None:
-    """An offset (dx, dy) of class `cls`, or None if no offset has that class."""
-    sx, sy, sc = cls // 9 - 1, (cls // 3) % 3 - 1, cls % 3 - 1
-    v = (sx * (2 if sc > 0 else 1), sy * (2 if sc < 0 else 1))
-    return v if offset_class(*v) == cls else None
-
-
-@lru_cache(maxsize=2)
-def turn_lower_bound_deg(connectivity: int) -> np.ndarray:
-    """Table T[k, class]: least heading change (degrees) still needed from heading k."""
-    moves = neighbourhood(connectivity)
-    vecs = list(zip(moves.dx.tolist(), moves.dy.tolist(), strict=True))
-    table = np.zeros((connectivity, N_CLASSES))
-    # By Caratheodory's theorem a spanning set of at most two moves exists, and adding
-    # moves never shortens a sweep, so sets of size <= 2 give the exact minimum.
-    subsets = [list(c) for r in (0, 1, 2) for c in combinations(range(connectivity), r)]
-    for cls in range(N_CLASSES):
-        v = _representative(cls)
-        if v is None:
-            continue
-        spanning = [s for s in subsets if _in_cone(v, [vecs[i] for i in s])]
-        for k in range(connectivity):
-            table[k, cls] = min(_sweep_deg(moves.compass[k], [moves.compass[i] for i in s]) for s in spanning)
-    table.setflags(write=False)
-    return table
-
-
-def start_costs(moves: Neighbourhood, turn_cost: float, start_heading: float | None) -> np.ndarray:
-    """p already paid to face each heading at the start: free without a start heading."""
-    if start_heading is None:
-        return np.zeros(moves.connectivity)
-    return turn_cost * angle_between(start_heading, moves.compass) / 90.0
+from rover_planner.planning.moves import neighbourhood
+from rover_planner.planning.search_core import SearchLimits, SearchResult, SearchWorkspace
+from rover_planner.planning.turn_cost import TurnCosts
 
 
 class AmendedAStar:
@@ -112,6 +52,7 @@ class AmendedAStar:
     With `replanning=True` it keeps Adaptive A*'s learned heuristic towards the last
     goal, so that after `block()` adds obstacles (as the rover discovers them) a plan
     from the rover's current cell and heading expands only what the change affects.
+    `cell_cost[y, x]` (cells of driving) is paid on entering a cell, as SearchWorkspace says.
 
     Example:
         >>> import numpy as np
@@ -128,17 +69,20 @@ class AmendedAStar:
         self,
         blocked: np.ndarray,
         connectivity: int = 4,
-        turn_cost: float = 1.0,
+        turn_cost: float | TurnCosts = 1.0,
         heuristic: str = "auto",
         replanning: bool = False,
+        cell_cost: np.ndarray | None = None,
     ) -> None:
-        if turn_cost < 0:
-            raise ValueError(f"turn_cost must be >= 0, not {turn_cost}")
         self.moves = neighbourhood(connectivity)
-        self.turn_cost = turn_cost
+        if not isinstance(turn_cost, TurnCosts):
+            if turn_cost < 0:
+                raise ValueError(f"turn_cost must be >= 0, not {turn_cost}")
+            turn_cost = TurnCosts.linear(self.moves, turn_cost)
+        self.turns = turn_cost
         self.h_kind = heuristic_kind(heuristic, connectivity)
-        self.h_turn = turn_lower_bound_deg(connectivity)
-        self.workspace = SearchWorkspace(blocked, self.moves, n_headings=connectivity, learn=replanning)
+        self.workspace = SearchWorkspace(blocked, self.moves, n_headings=connectivity, learn=replanning,
+                                         cell_cost=cell_cost)
 
     def block(self, cells: np.ndarray) -> None:
         """Mark (N, 2) cells (x, y) as obstacles for the following plans."""
@@ -151,15 +95,14 @@ class AmendedAStar:
         start_heading: float | None = None,
         limits: SearchLimits = SearchLimits(),
     ) -> SearchResult | None:
-        """Route minimising length + turn_cost * heading change / 90 (cells); None if unreachable.
+        """Route minimising length + its heading changes' cost (cells); None if unreachable.
 
         `start_heading` is a compass bearing in degrees (0 = north, 90 = east).
         """
         return self.workspace.run(
-            start, goal, turn_cost=self.turn_cost, start_g=start_costs(self.moves, self.turn_cost, start_heading),
-            h_kind=self.h_kind, h_turn=self.h_turn, limits=limits,
+            start, goal, turns=self.turns, start_g=self.turns.start_costs(self.moves, start_heading),
+            h_kind=self.h_kind, limits=limits,
         )
-
 
     def plan_tour(
         self,
@@ -176,8 +119,8 @@ class AmendedAStar:
         worth it), and the next leg starts from all of them: dynamic programming over legs.
         """
         t0 = time.perf_counter()
-        start_g = start_costs(self.moves, self.turn_cost, start_heading)
-        turn = self.turn_cost * self.moves.turn_deg / 90.0
+        start_g = self.turns.start_costs(self.moves, start_heading)
+        turn = self.turns.change  # turning in place at a goal: the same stop, pivot and go
         headings = np.arange(self.moves.connectivity)
         legs: list[tuple[SearchResult, np.ndarray]] = []  # each leg, and which arrival realises each heading
         here, expanded = start, 0
@@ -186,8 +129,8 @@ class AmendedAStar:
                 continue
             last = all(g == goal for g in goals[i:])
             leg = self.workspace.run(
-                here, goal, turn_cost=self.turn_cost, start_g=start_g, h_kind=self.h_kind, h_turn=self.h_turn,
-                limits=limits, collect_arrivals=None if last else float(turn.max()),
+                here, goal, turns=self.turns, start_g=start_g, h_kind=self.h_kind, limits=limits,
+                collect_arrivals=None if last else float(turn.max()),
             )
             if leg is None:
                 return None, i
@@ -220,12 +163,13 @@ def amended_astar(
     start: tuple[int, int],
     goal: tuple[int, int],
     connectivity: int = 4,
-    turn_cost: float = 1.0,
+    turn_cost: float | TurnCosts = 1.0,
     start_heading: float | None = None,
     heuristic: str = "auto",
     limits: SearchLimits = SearchLimits(),
 ) -> SearchResult | None:
-    """Route minimising length + turn_cost * heading change / 90 (cells); None if unreachable.
+    """Route minimising length + turn_cost * heading change / 90 (cells), or with TurnCosts their
+    cost; None if unreachable.
 
     `start_heading` is a compass bearing in degrees (0 = north, 90 = east).
     """

@@ -23,7 +23,6 @@ from rover_planner.planning.search_core import (
     H_EUCLIDEAN,
     H_MANHATTAN,
     H_OCTILE,
-    N_CLASSES,
     SearchLimits,
     SearchResult,
     SearchWorkspace,
@@ -51,7 +50,8 @@ def heuristic_kind(name: str, connectivity: int, auto: str = "tightest") -> int:
 
 
 class AStar:
-    """Classic A* bound to one map, reusing its buffers across queries.
+    """Classic A* bound to one map, reusing its buffers across queries; `cell_cost[y, x]` (cells of
+    driving) is paid on entering a cell, as SearchWorkspace says.
 
     Example:
         >>> import numpy as np
@@ -60,20 +60,19 @@ class AStar:
         4.242641
     """
 
-    def __init__(self, blocked: np.ndarray, connectivity: int = 4, heuristic: str = "auto") -> None:
+    def __init__(self, blocked: np.ndarray, connectivity: int = 4, heuristic: str = "auto",
+                 cell_cost: np.ndarray | None = None) -> None:
         self.h_kind = heuristic_kind(heuristic, connectivity, auto="paper")
-        self.workspace = SearchWorkspace(blocked, neighbourhood(connectivity), n_headings=1)
+        self.workspace = SearchWorkspace(blocked, neighbourhood(connectivity), n_headings=1, cell_cost=cell_cost)
 
     def plan(
         self, start: tuple[int, int], goal: tuple[int, int], limits: SearchLimits = SearchLimits()
     ) -> SearchResult | None:
         """Shortest route from start to goal (x, y); None if unreachable."""
-        return self.workspace.run(start, goal, turn_cost=0.0, start_g=_NO_TURN, h_kind=self.h_kind,
-                                  h_turn=_NO_TURN_BOUND, limits=limits)
+        return self.workspace.run(start, goal, turns=None, start_g=_NO_TURN, h_kind=self.h_kind, limits=limits)
 
 
 _NO_TURN = np.zeros(1)
-_NO_TURN_BOUND = np.zeros((1, N_CLASSES))
 
 
 def astar(

@@ -9,6 +9,9 @@ Example:
     (4, 3, True)
     >>> int(inflate(np.eye(3, dtype=bool), radius_cells=0.6).sum())
     7
+    >>> wall = np.zeros((1, 5), dtype=bool); wall[0, 0] = True
+    >>> margin_cost(wall, radius_cells=1.0, margin_cells=2.0, weight=4.0).tolist()
+    [[0.0, 4.0, 3.0, 1.0, 0.0]]
 """
 
 from __future__ import annotations
@@ -53,6 +56,11 @@ class GridMap:
         return GridMap(blocked, self.resolution)
 
 
+def _gap(ox: int, oy: int) -> float:
+    """Distance from a cell centre to the nearest point of the square offset by (ox, oy), in cells."""
+    return float(np.hypot(max(abs(ox) - 0.5, 0.0), max(abs(oy) - 0.5, 0.0)))
+
+
 def inflate(blocked: np.ndarray, radius_cells: float) -> np.ndarray:
     """Block every cell whose centre lies closer than `radius_cells` to a blocked cell.
 
@@ -65,10 +73,37 @@ def inflate(blocked: np.ndarray, radius_cells: float) -> np.ndarray:
     h, w = blocked.shape
     for oy in range(-r, r + 1):
         for ox in range(-r, r + 1):
-            # Distance from a cell centre to the nearest point of the square offset by (ox, oy).
-            gap = np.hypot(max(abs(ox) - 0.5, 0.0), max(abs(oy) - 0.5, 0.0))
+            gap = _gap(ox, oy)
             if (ox, oy) == (0, 0) or gap >= radius_cells:
                 continue
             src = blocked[max(0, -oy) : h - max(0, oy), max(0, -ox) : w - max(0, ox)]
             out[max(0, oy) : h - max(0, -oy), max(0, ox) : w - max(0, -ox)] |= src
     return out
+
+
+def margin_cost(blocked: np.ndarray, radius_cells: float, margin_cells: float, weight: float) -> np.ndarray:
+    """The soft margin beyond the inflation, as Nav2's inflation layer has: `weight` for a cell whose
+    centre is `radius_cells` or less from an obstacle, falling linearly to 0 at `radius_cells + margin_cells`.
+
+    A search that pays it on entering each cell keeps routes down the middle of an aisle, out of reach
+    of the vehicle's tracking error, yet still squeezes through a passage where there is no other way.
+    """
+    cost = np.zeros(blocked.shape)
+    if margin_cells <= 0 or weight <= 0 or not blocked.any():
+        return cost
+    outer = radius_cells + margin_cells
+    nearest = np.full(blocked.shape, np.inf)
+    r = int(np.ceil(outer + 0.5))
+    h, w = blocked.shape
+    for oy in range(-r, r + 1):
+        for ox in range(-r, r + 1):
+            gap = _gap(ox, oy)
+            if (ox, oy) == (0, 0) or gap >= outer:
+                continue
+            src = blocked[max(0, -oy) : h - max(0, oy), max(0, -ox) : w - max(0, ox)]
+            view = nearest[max(0, oy) : h - max(0, -oy), max(0, ox) : w - max(0, -ox)]
+            np.minimum(view, np.where(src, gap, np.inf), out=view)
+    inside = nearest < outer
+    cost[inside] = weight * np.clip((outer - nearest[inside]) / margin_cells, 0.0, 1.0)
+    cost[blocked] = 0.0
+    return cost

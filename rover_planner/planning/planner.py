@@ -22,24 +22,27 @@ from rover_planner.common.errors import NoRouteError, PlanningLimitError
 from rover_planner.planning.amended_astar import AmendedAStar
 from rover_planner.planning.astar import AStar
 from rover_planner.planning.driven_route import DrivableMarks, DriveModel, drivable_marks
-from rover_planner.planning.grid import GridMap, inflate
+from rover_planner.planning.grid import GridMap, inflate, margin_cost
+from rover_planner.planning.moves import neighbourhood
 from rover_planner.planning.paper_astar import paper_astar
 from rover_planner.planning.route import RouteMetrics, move_bearings, route_metrics, turning_point_indices
 from rover_planner.planning.search_core import SearchLimits, free_region_size
 from rover_planner.planning.settings import PlannerSettings, VehicleSettings
-from rover_planner.planning.turn_cost import auto_turn_cost_m
+from rover_planner.planning.turn_cost import PivotModel, TurnCosts, auto_turn_cost_m
 
 
 @dataclass(frozen=True)
 class RoutePlan:
-    """Cells visiting every goal in order, their metrics, the expansions, the turn cost used, and the
-    waypoints among the cells as the vehicle drives them (`drive`: marks, re-choices, faults left)."""
+    """Cells visiting every goal in order, their metrics, the expansions, the cost model and what a
+    90-degree pivot costs in it, and the waypoints among the cells as the vehicle drives them
+    (`drive`: marks, re-choices, faults left)."""
 
     cells: np.ndarray
     metrics: RouteMetrics
     expanded: int
     turn_cost_m: float
     drive: DrivableMarks
+    cost: str = "time"
 
     @property
     def marks(self) -> np.ndarray:
@@ -72,9 +75,29 @@ def resolve_turn_cost_m(settings: PlannerSettings, vehicle: VehicleSettings) -> 
     return auto_turn_cost_m(vehicle.speed_m_s, vehicle.accel_m_s2, vehicle.pivot_rate_deg_s, vehicle.pivot_delay_s)
 
 
+def pivot_model(vehicle: VehicleSettings) -> PivotModel:
+    """How the vehicle turns at a waypoint, for the travel-time cost."""
+    return PivotModel(vehicle.speed_m_s, vehicle.accel_m_s2, vehicle.pivot_rate_deg_s, vehicle.pivot_angle_deg,
+                      vehicle.pivot_delay_s)
+
+
+def turn_costs(settings: PlannerSettings, vehicle: VehicleSettings, resolution: float) -> TurnCosts:
+    """The search's turn terms for the mission's cost model (`planner.cost`)."""
+    moves = neighbourhood(settings.connectivity)
+    if settings.cost == "time":
+        return TurnCosts.travel_time(moves, pivot_model(vehicle), resolution)
+    return TurnCosts.linear(moves, resolve_turn_cost_m(settings, vehicle) / resolution)
+
+
 def planning_grid(grid: GridMap, radius_m: float) -> np.ndarray:
     """The map inflated by the rover radius: cells where the rover's centre may be."""
     return inflate(grid.blocked, radius_m / grid.resolution)
+
+
+def planning_margin(grid: GridMap, settings: PlannerSettings, vehicle: VehicleSettings) -> np.ndarray:
+    """What each cell costs extra for lying within `vehicle.tracking_m` of the rover's clearance."""
+    res = grid.resolution
+    return margin_cost(grid.blocked, vehicle.radius_m / res, vehicle.tracking_m / res, settings.margin_cost)
 
 
 def _open_way_out(blocked: np.ndarray, grid: GridMap, start: tuple[int, int], radius_m: float) -> None:
@@ -127,6 +150,7 @@ def plan_route(
     """
     turn_cost_m = resolve_turn_cost_m(settings, vehicle)
     turn_cells = turn_cost_m / grid.resolution
+    turns = turn_costs(settings, vehicle, grid.resolution)
     blocked = planning_grid(grid, vehicle.radius_m)
     _open_way_out(blocked, grid, start, vehicle.radius_m)
     for goal in goals:
@@ -134,7 +158,8 @@ def plan_route(
             raise NoRouteError(f"goal {_place(goal)} is within the rover's clearance of an obstacle (vehicle.radius_m)")
     limits = SearchLimits(settings.max_planning_time_s, settings.max_expansions)
     model = DriveModel.of(vehicle, grid.resolution)
-    route, expanded = _search(blocked, grid, start, goals, start_heading, settings, turn_cells, limits)
+    margin = planning_margin(grid, settings, vehicle)
+    route, expanded = _search(blocked, margin, grid, start, goals, start_heading, settings, turns, turn_cells, limits)
     drive = _drivable(route, goals, grid, model, start_m)
     # A leg no choice of the route's waypoints drives clear (a one-cell jog beside a pillar, too short
     # to be driven, too tight to be cut): search again with that stretch of route closed, and keep
@@ -149,7 +174,8 @@ def plan_route(
                 if (x, y) not in keep:
                     closed[y, x] = True
         try:
-            other, more = _search(closed, grid, start, goals, start_heading, settings, turn_cells, limits)
+            other, more = _search(closed, margin, grid, start, goals, start_heading, settings, turns, turn_cells,
+                                  limits)
         except NoRouteError:
             break
         expanded += more
@@ -157,25 +183,31 @@ def plan_route(
         if (other_drive.faults, other_drive.intrusion_m) >= (drive.faults, drive.intrusion_m):
             break
         route, drive, blocked = other, other_drive, closed
-    return RoutePlan(route, route_metrics(route, grid.resolution, turn_cost_m, start_heading), expanded,
-                     turn_cost_m, drive)
+    # Every algorithm's route is measured by the mission's cost, so that their figures compare.
+    model = pivot_model(vehicle) if settings.cost == "time" else None
+    metrics = route_metrics(route, grid.resolution, turn_cost_m, start_heading, model)
+    return RoutePlan(route, metrics, expanded, turn_cost_m, drive, settings.cost)
 
 
 def _search(
     blocked: np.ndarray,
+    margin: np.ndarray,
     grid: GridMap,
     start: tuple[int, int],
     goals: list[tuple[int, int]],
     start_heading: float | None,
     settings: PlannerSettings,
+    turns: TurnCosts,
     turn_cells: float,
     limits: SearchLimits,
 ) -> tuple[np.ndarray, int]:
-    """The route's cells over `blocked` by the mission's algorithm, and the expansions it took."""
+    """The route's cells over `blocked` by the mission's algorithm, and the expansions it took; `margin`
+    is each cell's extra cost; `turns` prices heading changes for amended, `turn_cells` per 90 degrees
+    for the paper's literal method (which knows no margin)."""
     diagonal = settings.connectivity == 8
     try:
         if settings.algorithm == "amended":
-            planner = AmendedAStar(blocked, settings.connectivity, turn_cells, settings.heuristic)
+            planner = AmendedAStar(blocked, settings.connectivity, turns, settings.heuristic, cell_cost=margin)
             tour, reached = planner.plan_tour(start, goals, start_heading, limits)
             if tour is None:
                 here, goal = _legs(start, goals)[reached]
@@ -183,7 +215,9 @@ def _search(
             return tour.cells, tour.expanded
         pieces = [np.array([start], dtype=np.int64)]
         heading, expanded = start_heading, 0
-        astar = AStar(blocked, settings.connectivity, settings.heuristic) if settings.algorithm == "astar" else None
+        astar = None
+        if settings.algorithm == "astar":
+            astar = AStar(blocked, settings.connectivity, settings.heuristic, cell_cost=margin)
         for here, goal in _legs(start, goals):
             if astar is not None:
                 leg = astar.plan(here, goal, limits)

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rover_planner.planning.moves import angle_between
+from rover_planner.planning.turn_cost import PivotModel
 
 
 @dataclass(frozen=True)
@@ -40,9 +41,12 @@ def move_bearings(cells: np.ndarray) -> np.ndarray:
 
 
 def route_metrics(
-    cells: np.ndarray, resolution: float, turn_cost_m: float, start_heading: float | None
+    cells: np.ndarray, resolution: float, turn_cost_m: float, start_heading: float | None,
+    model: PivotModel | None = None,
 ) -> RouteMetrics:
-    """Measure a route of neighbouring cells; a turn from `start_heading` counts when given."""
+    """Measure a route of neighbouring cells; a turn from `start_heading` counts when given. Its cost is
+    length + turn_cost_m per 90 degrees (the paper's), or with `model` length + the time its heading
+    changes lose driven at cruise speed (the travel-time cost), in metres."""
     d = _moves(cells)
     length = float(np.hypot(d[:, 0], d[:, 1]).sum()) * resolution
     bearings = move_bearings(cells)
@@ -51,7 +55,12 @@ def route_metrics(
     changes = angle_between(bearings[:-1], bearings[1:]) if len(bearings) > 1 else np.zeros(0)
     turned = changes > 1e-9
     change = float(changes.sum())
-    return RouteMetrics(length, int(turned.sum()), change, length + turn_cost_m * change / 90.0)
+    if model is None:
+        return RouteMetrics(length, int(turned.sum()), change, length + turn_cost_m * change / 90.0)
+    lost = model.lost_s(changes)
+    if start_heading is not None and len(changes):
+        lost[0] = model.start_s(changes[0])
+    return RouteMetrics(length, int(turned.sum()), change, length + model.speed_m_s * float(lost.sum()))
 
 
 def turning_point_indices(cells: np.ndarray) -> np.ndarray:

@@ -18,8 +18,7 @@ Example:
     >>> import numpy as np
     >>> from rover_planner.planning.moves import neighbourhood
     >>> ws = SearchWorkspace(np.zeros((3, 3), dtype=bool), neighbourhood(4), n_headings=1)
-    >>> r = ws.run((0, 0), (2, 2), turn_cost=0.0, start_g=np.zeros(1), h_kind=H_MANHATTAN,
-    ...            h_turn=np.zeros((1, N_CLASSES)))
+    >>> r = ws.run((0, 0), (2, 2), turns=None, start_g=np.zeros(1), h_kind=H_MANHATTAN)
     >>> r.cost, len(r.cells)
     (4.0, 5)
 """
@@ -39,13 +38,11 @@ from numba.cpython.unsafe.numbers import leading_zeros as _clz
 
 from rover_planner.common.errors import PlanningLimitError
 from rover_planner.planning.moves import Neighbourhood
+from rover_planner.planning.turn_cost import N_CLASSES, TurnCosts
 
 H_EUCLIDEAN = 0
 H_MANHATTAN = 1
 H_OCTILE = 2
-
-# Goal-offset classes for the turn lower bound: sign(dx), sign(dy), sign(|dx| - |dy|).
-N_CLASSES = 27
 
 _FOUND = 0
 _EXHAUSTED = 1
@@ -82,17 +79,8 @@ class SearchResult:
     arrivals: dict[int, SearchResult] = field(default_factory=dict)
 
 
-def offset_class(dx: int, dy: int) -> int:
-    """Index of the goal-offset class of (dx, dy) used by the turn lower-bound table."""
-    sx = (dx > 0) - (dx < 0)
-    sy = (dy > 0) - (dy < 0)
-    adx, ady = abs(dx), abs(dy)
-    sc = (adx > ady) - (adx < ady)
-    return ((sx + 1) * 3 + (sy + 1)) * 3 + (sc + 1)
-
-
 @njit(cache=True, inline="always")
-def _h(nx: int, ny: int, heading: int, gx: int, gy: int, h_kind: int, turn_cost: float, h_turn: np.ndarray) -> float:
+def _h(nx: int, ny: int, heading: int, gx: int, gy: int, h_kind: int, turning: bool, h_turn: np.ndarray) -> float:
     ox = gx - nx
     oy = gy - ny
     adx = abs(ox)
@@ -103,11 +91,11 @@ def _h(nx: int, ny: int, heading: int, gx: int, gy: int, h_kind: int, turn_cost:
         h = max(adx, ady) + _SQRT2_MINUS_1 * min(adx, ady)
     else:
         h = np.sqrt(float(adx * adx + ady * ady))
-    if turn_cost > 0.0:
+    if turning:
         sx = (ox > 0) - (ox < 0)
         sy = (oy > 0) - (oy < 0)
         sc = (adx > ady) - (adx < ady)
-        h += turn_cost * h_turn[heading, ((sx + 1) * 3 + (sy + 1)) * 3 + (sc + 1)] / 90.0
+        h += h_turn[heading, ((sx + 1) * 3 + (sy + 1)) * 3 + (sc + 1)]
     return h
 
 
@@ -163,8 +151,8 @@ def _refill(rk: np.ndarray, rn: np.ndarray, heads: np.ndarray) -> np.uint64:
 
 @njit(cache=True)
 def _expand(
-    blocked: np.ndarray, row: int, shift: int, off: np.ndarray, dx: np.ndarray, dy: np.ndarray,
-    edge: np.ndarray, rot: np.ndarray, turn_cost: float, goal: int, h_kind: int, h_turn: np.ndarray,
+    blocked: np.ndarray, cell_cost: np.ndarray, row: int, shift: int, off: np.ndarray, dx: np.ndarray,
+    dy: np.ndarray, edge: np.ndarray, dom: np.ndarray, turn_h: bool, goal: int, h_kind: int, h_turn: np.ndarray,
     learned: np.ndarray, g: np.ndarray, flags: np.ndarray, touched: np.ndarray, n_touched: int,
     rk: np.ndarray, rs: np.ndarray, rn: np.ndarray, heads: np.ndarray, queue: np.ndarray, budget: int,
     collect_f: float,
@@ -173,6 +161,7 @@ def _expand(
     turning = shift > 0
     mask = (1 << shift) - 1
     learning = learned.shape[0] > 0
+    costly = cell_cost.shape[0] > 0
     # Adaptive A* learns h = C - g from every closed state, which needs each closed g to be
     # optimal; a dominated state may be closed with a worse g, so learning searches keep them.
     pruning = turning and not learning
@@ -213,7 +202,12 @@ def _expand(
         gs = g[s]
         y = cell // row
         x = cell - y * row
+        # A start state has already paid for facing k (start_g): it leaves in k, or the turn to
+        # another heading would be priced as two changes where the rover makes one.
+        leaves_in_k = turning and (flags[s] & _NO_PARENT) == _NO_PARENT
         for d in range(n_moves):
+            if leaves_in_k and d != k:
+                continue
             cost = edge[k, d]
             if cost == np.inf:  # reversing onto the previous cell is never better than turning there
                 continue
@@ -228,14 +222,18 @@ def _expand(
             if flags[ns] & _CLOSED:
                 continue
             ng = gs + cost
+            if costly:
+                ng += cell_cost[nc]
             old = g[ns]
             if pruning and ng < old:
-                # Dominance: if the rover can already be in this cell facing k2 and turn on the
-                # spot to nk for no more than ng, every route on from (nc, nk) is matched from
-                # (nc, k2); pruning it keeps the search exact and cuts the states it expands.
+                # Dominance: if the rover can already be in this cell facing k2 for no more than
+                # ng minus what any next move costs more from k2 than from nk (dom[k2, nk]), every
+                # route on from (nc, nk) is matched from (nc, k2); pruning it keeps the search
+                # exact and cuts the states it expands.
                 base = nc << shift
                 for k2 in range(n_moves):
-                    if k2 != nk and g[base + k2] + rot[k2, nk] <= ng:
+                    # (A start state leaves in its own heading only, so it matches nothing else.)
+                    if k2 != nk and g[base + k2] + dom[k2, nk] <= ng and flags[base + k2] & _NO_PARENT != _NO_PARENT:
                         ng = np.inf
                         break
             if ng < old:
@@ -246,7 +244,7 @@ def _expand(
                 g[ns] = ng
                 # Amended: the parent is one move back along heading nk; store its heading.
                 flags[ns] = k if turning else d
-                h = _h(x + dx[d], y + dy[d], nk, gx, gy, h_kind, turn_cost, h_turn)
+                h = _h(x + dx[d], y + dy[d], nk, gx, gy, h_kind, turn_h, h_turn)
                 if learning and learned[ns] > h:
                     h = learned[ns]
                 free, used = _push(rk, rs, rn, heads, free, used, last, ng + h, ns)
@@ -283,7 +281,7 @@ def _trace(found: int, flags: np.ndarray, shift: int, off: np.ndarray, row: int)
 
 
 @njit(cache=True)
-def _seed(s0: int, start_g: np.ndarray, ox: int, oy: int, h_kind: int, turn_cost: float, h_turn: np.ndarray,
+def _seed(s0: int, start_g: np.ndarray, ox: int, oy: int, h_kind: int, turn_h: bool, h_turn: np.ndarray,
           learned: np.ndarray, g: np.ndarray, flags: np.ndarray, touched: np.ndarray, rk: np.ndarray,
           rs: np.ndarray, rn: np.ndarray, heads: np.ndarray, queue: np.ndarray) -> int:
     """Empty the open list and put the start states in it; returns how many were touched."""
@@ -293,7 +291,7 @@ def _seed(s0: int, start_g: np.ndarray, ox: int, oy: int, h_kind: int, turn_cost
     for k in range(start_g.shape[0]):
         if start_g[k] < np.inf:
             s = s0 + k
-            h = _h(ox, oy, k, 0, 0, h_kind, turn_cost, h_turn)
+            h = _h(ox, oy, k, 0, 0, h_kind, turn_h, h_turn)
             if learned.shape[0] > 0 and learned[s] > h:
                 h = learned[s]
             g[s] = start_g[k]
@@ -392,9 +390,14 @@ class SearchWorkspace:
     consistent while obstacles are only added, so replanning expands far fewer states.
     (Learning searches do without the heading-dominance pruning, whose closed states
     may carry a g that is not optimal.)
+
+    `cell_cost[y, x]` (optional, >= 0, in cells of driving) is paid on entering a cell, on top
+    of the move: the soft clearance margin (grid.margin_cost). Every heuristic stays admissible,
+    since it only adds, and dominance stays exact, since every heading entering a cell pays it.
     """
 
-    def __init__(self, blocked: np.ndarray, moves: Neighbourhood, n_headings: int, learn: bool = False) -> None:
+    def __init__(self, blocked: np.ndarray, moves: Neighbourhood, n_headings: int, learn: bool = False,
+                 cell_cost: np.ndarray | None = None) -> None:
         if n_headings not in (1, moves.connectivity):
             raise ValueError(f"n_headings must be 1 or {moves.connectivity}, not {n_headings}")
         self.height, self.width = blocked.shape
@@ -402,6 +405,11 @@ class SearchWorkspace:
         padded = np.ones((self.height + 2, self.row), dtype=np.uint8)
         padded[1:-1, 1:-1] = blocked
         self.blocked = padded.reshape(-1)
+        self.cell_cost = np.zeros(0)
+        if cell_cost is not None and cell_cost.any():
+            costs = np.zeros(padded.shape)
+            costs[1:-1, 1:-1] = cell_cost
+            self.cell_cost = costs.reshape(-1)
         self.moves = moves
         self.shift = int(n_headings).bit_length() - 1
         self.n_headings = n_headings
@@ -420,7 +428,7 @@ class SearchWorkspace:
         self.touched = np.empty(max(1024, n_states // 16), dtype=index)
         self.learned = np.zeros(n_states if learn else 0)
         self.learned_goal: tuple[int, int] | None = None
-        self._cost_tables: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._cost_tables: dict[int, tuple[TurnCosts | None, np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def cell_index(self, x: int, y: int) -> int:
         """Index of cell (x, y) in the padded grid."""
@@ -439,18 +447,17 @@ class SearchWorkspace:
         start: tuple[int, int],
         goal: tuple[int, int],
         *,
-        turn_cost: float,
+        turns: TurnCosts | None,
         start_g: np.ndarray,
         h_kind: int,
-        h_turn: np.ndarray,
         limits: SearchLimits = SearchLimits(),
         collect_arrivals: float | None = None,
     ) -> SearchResult | None:
         """A* from `start` to `goal`; None when unreachable. Costs in cells.
 
+        `turns` prices heading changes (None: they are free, as for classic A* over cells);
         `start_g[k]` is the cost already paid to face heading k at the start (inf: not
-        allowed); `h_turn[k, class]` a lower bound, in degrees, of the heading change
-        still needed. With `collect_arrivals = U` the search goes on after the first
+        allowed). With `collect_arrivals = U` the search goes on after the first
         arrival until f reaches its cost + U, and reports the best route arriving in
         each heading (for tours, where the next leg depends on it). Raises
         PlanningLimitError when `limits` are exceeded.
@@ -466,8 +473,9 @@ class SearchWorkspace:
         m, nh = self.moves, self.n_headings
         s0 = self.cell_index(*start) * nh
         goal_cell = self.cell_index(*goal)
-        edge, rot = self._costs(float(turn_cost))
-        n_touched = _seed(s0, start_g, start[0] - goal[0], start[1] - goal[1], h_kind, float(turn_cost), h_turn,
+        edge, dom, h_turn = self._costs(turns)
+        turn_h = bool(h_turn.any())
+        n_touched = _seed(s0, start_g, start[0] - goal[0], start[1] - goal[1], h_kind, turn_h, h_turn,
                           self.learned, self.g, self.flags, self.touched, self.rk, self.rs, self.rn, self.heads,
                           self.queue)
         expanded, found, collect_f = 0, -1, -1.0
@@ -475,8 +483,8 @@ class SearchWorkspace:
             while True:
                 budget = min(_SLICE_EXPANSIONS, limits.max_expansions - expanded)
                 status, hit, n, n_touched = _expand(
-                    self.blocked, self.row, self.shift, self.off, m.dx, m.dy, edge, rot, float(turn_cost), goal_cell,
-                    h_kind, h_turn, self.learned, self.g, self.flags, self.touched, n_touched,
+                    self.blocked, self.cell_cost, self.row, self.shift, self.off, m.dx, m.dy, edge, dom,
+                    turn_h, goal_cell, h_kind, h_turn, self.learned, self.g, self.flags, self.touched, n_touched,
                     self.rk, self.rs, self.rn, self.heads, self.queue, budget, collect_f,
                 )
                 expanded += n
@@ -504,20 +512,25 @@ class SearchWorkspace:
         finally:
             _finish(found, learn, self.learned, self.g, self.flags, self.touched, n_touched)
 
-    def _costs(self, turn_cost: float) -> tuple[np.ndarray, np.ndarray]:
-        """edge[k, d], the cost of moving in heading d from a state facing k (inf: reversing),
-        and rot[k, j], the cost of turning on the spot from k to j; kept per turn cost."""
-        if turn_cost not in self._cost_tables:
+    def _costs(self, turns: TurnCosts | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """edge[k, d], the cost of moving in heading d from a state facing k (inf: reversing);
+        dom[k2, k], the most any next move costs more from k2 than from k (the dominance margin);
+        and the turn lower bound in cells. Kept per TurnCosts."""
+        key = id(turns)
+        if key not in self._cost_tables:
             m = self.moves
-            rot = turn_cost * m.turn_deg / 90.0
-            if self.n_headings == 1:
-                edge = m.step[None, :].copy()
+            if self.n_headings == 1 or turns is None:
+                edge = np.broadcast_to(m.step[None, :], (self.n_headings, m.connectivity)).copy()
+                dom = np.zeros((self.n_headings, self.n_headings))
+                bound = np.zeros((self.n_headings, N_CLASSES))
             else:
-                edge = m.step[None, :] + rot
+                edge = m.step[None, :] + turns.change
+                dom = np.maximum((edge[:, None, :] - edge[None, :, :]).max(axis=2), 0.0)
                 k = np.arange(m.connectivity)
                 edge[k, (k + m.connectivity // 2) % m.connectivity] = np.inf
-            self._cost_tables[turn_cost] = (edge, rot)
-        return self._cost_tables[turn_cost]
+                bound = np.ascontiguousarray(turns.bound, dtype=float)
+            self._cost_tables[key] = (turns, edge, dom, bound)
+        return self._cost_tables[key][1:]
 
     def _route(self, state: int, expanded: int, t0: float) -> SearchResult:
         cells, first = _trace(state, self.flags, self.shift, self.off, self.row)

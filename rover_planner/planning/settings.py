@@ -25,18 +25,27 @@ class PlannerSettings:
             (cell, heading), `astar` the shortest route with turns ignored, `paper` the paper's
             literal quadrant method.
         connectivity (int, 4): 4 (the paper's) or 8 neighbours.
-        turn_cost_m (float | None, None): the cost of a 90-degree heading change in metres of
-            driving; None derives it from the vehicle's pivot time (turn_cost.py).
+        cost (str, "time"): what a route costs (turn_cost.py): `time`, its travel time, a pivot above
+            `vehicle.pivot_angle_deg` costing the stop, the turn and the restart and a gentler corner
+            next to nothing; or `paper`, the paper's p(n), `turn_cost_m` per 90 degrees of heading change.
+            `astar` ignores turns either way; `paper` (the algorithm) always uses the paper's cost.
+        turn_cost_m (float | None, None): with cost `paper`, the cost of a 90-degree heading change in
+            metres of driving; None derives it from the vehicle's pivot time (turn_cost.py).
         heuristic (str, "auto"): `auto`, `euclidean`, `manhattan` (4-connected only) or `octile`;
             all admissible, so the choice changes the search effort, never the route's cost.
+        margin_cost (float, 2.0): what a cell at the edge of the rover's clearance costs extra, in
+            cells of driving, falling linearly to 0 at `vehicle.tracking_m` beyond it (grid.margin_cost);
+            0 lets routes hug the inflated obstacles.
         max_planning_time_s (float, 30.0): give up a search after this long (checked every few ms).
         max_expansions (int, 50_000_000): give up a search after this many expanded states.
     """
 
     algorithm: str = "amended"
     connectivity: int = 4
+    cost: str = "time"
     turn_cost_m: float | None = None
     heuristic: str = "auto"
+    margin_cost: float = 2.0
     max_planning_time_s: float = 30.0
     max_expansions: int = 50_000_000
 
@@ -55,6 +64,9 @@ class VehicleSettings:
         pivot_delay_s (float, 0.0): the pause after a pivot (WP_PIVOT_DELAY).
         wp_radius_m (float | None, None): a waypoint this near counts as reached (WP_RADIUS); None is
             half a cell.
+        tracking_m (float, 0.3): how far the vehicle may stray from the line it is told to follow;
+            routes keep this much more clearance than `radius_m` where the map leaves room (ArduPilot
+            Rover, skid or Ackermann, strayed up to about 0.3 m from the warehouse's legs at 1.5 m/s).
     """
 
     radius_m: float = 0.0
@@ -64,6 +76,7 @@ class VehicleSettings:
     pivot_angle_deg: float = 60.0
     pivot_delay_s: float = 0.0
     wp_radius_m: float | None = None
+    tracking_m: float = 0.3
 
     def acceptance_radius_m(self, resolution: float) -> float:
         """WP_RADIUS: `wp_radius_m`, or half a cell of `resolution` (the bundled simulator's default too)."""

@@ -70,6 +70,9 @@ def test_with_the_true_world_known_nothing_is_replanned(tmp_path):
         plans = [json.loads(m.data) for ch, m in LogReader(tmp_path / f"paper_setup2-{row['algorithm']}.mcap")
                  .messages() if ch.topic == "/planner/events" and json.loads(m.data)["kind"] == "plan"]
         assert len(plans) == 1 and row["driven_m"] == pytest.approx(plans[0]["length_m"], abs=0.3)
+        # With nothing to discover, the drive takes the (simulated) time its plan predicted, to 5%.
+        assert row["predicted_s"] == pytest.approx(plans[0]["predicted_travel_s"])
+        assert 0.95 <= row["travel_vs_predicted"] <= 1.05, row
 
 
 @pytest.mark.parametrize("args, message", [(["--algorithms", "astar,dijkstra"], "--algorithms"),

@@ -38,6 +38,7 @@ def plan_json(mission: Mission, plan: Plan) -> dict:
         "turns": m.turns,
         "heading_change_deg": m.heading_change_deg,
         "cost": m.cost_m,
+        "predicted_travel_s": plan.predicted_travel_s,
         "start": list(mission.start),
         "start_heading": mission.start_heading,
         # The start as ArduPilot SITL's --home LAT,LON,ALT,YAW: the simulated rover boots where the plan starts.
@@ -45,7 +46,7 @@ def plan_json(mission: Mission, plan: Plan) -> dict:
                      f"{mission.start_heading or 0.0:g}",  # no start heading: any will do
         "goals": [list(g) for g in mission.goals],
         "cells": plan.cells.tolist(),
-        "waypoints": [{"x": w.x, "y": w.y, "lat": w.lat, "lon": w.lon} for w in plan.waypoints],
+        "waypoints": [{"x": w.x, "y": w.y, "lat": w.lat, "lon": w.lon, "eta_s": w.eta_s} for w in plan.waypoints],
         "expanded": plan.expanded,
         "plan_ms": plan.plan_ms,
         **plan.drive.figures(),
@@ -62,7 +63,7 @@ def _summary(mission: Mission, plan: Plan, auto: bool) -> str:
            f"turn cost {plan.turn_cost_m:.2f} m" + (" (auto, from the vehicle's pivot time)" if auto else "")),
         f"route: {m.length_m:.2f} m, {m.turns} turn{'' if m.turns == 1 else 's'} ({m.heading_change_deg:.0f} deg), "
         f"cost {m.cost_m:.2f} m, "
-        f"{len(plan.waypoints)} waypoints",
+        f"{len(plan.waypoints)} waypoints, predicted travel {plan.predicted_travel_s:.1f} s",
         f"search: {plan.expanded} expansions in {plan.plan_ms:.1f} ms",
     ]
     mended = plan.drive.repaired
@@ -71,8 +72,9 @@ def _summary(mission: Mission, plan: Plan, auto: bool) -> str:
                      "them clear (WP_RADIUS, cut corners)")
     if plan.drive.faults:
         lines.append(f"warning: {plan.drive.warning()}")
-    lines.append("   #  cell          lat            lon")
-    lines += [f"{i:4d}  {f'({w.x},{w.y})':12s}  {w.lat:.8f}  {w.lon:.8f}" for i, w in enumerate(plan.waypoints)]
+    lines.append("   #  cell          lat            lon              eta s")
+    lines += [f"{i:4d}  {f'({w.x},{w.y})':12s}  {w.lat:.8f}  {w.lon:.8f}  {w.eta_s:7.1f}"
+              for i, w in enumerate(plan.waypoints)]
     return "\n".join(lines)
 
 

@@ -140,7 +140,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         return 130
     finally:
         _close_recorder(rec)
-    print(f"goal reached: {s.travel_s:.1f} s travel (simulated), {s.distance_m:.1f} m, {s.turns} turns, "
+    predicted = f" (predicted {s.predicted_travel_s:.1f} s)" if s.predicted_travel_s is not None else ""
+    print(f"goal reached: {s.travel_s:.1f} s travel{predicted}, {s.distance_m:.1f} m, {s.turns} turns, "
           f"{s.replans} replans, {s.collisions} collisions, {_violations(s)}, planning {s.planning_ms:.0f} ms, "
           f"{s.uploads} uploads; "
           f"{s.clock} clock, {s.realtime_factor:.0f}x real time")

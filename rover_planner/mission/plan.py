@@ -26,12 +26,14 @@ from rover_planner.planning.route import RouteMetrics
 
 @dataclass(frozen=True)
 class Waypoint:
-    """A turning point of the route: its cell and where that cell's centre is on Earth."""
+    """A turning point of the route: its cell, where that cell's centre is on Earth, and when the vehicle
+    is predicted to reach it (seconds from the start, travel_time.py)."""
 
     x: int
     y: int
     lat: float
     lon: float
+    eta_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -48,6 +50,11 @@ class Plan:
     expanded: int
     plan_ms: float
     drive: DrivableMarks  # how the waypoints were chosen for the vehicle, and what faults are left
+
+    @property
+    def predicted_travel_s(self) -> float:
+        """When the vehicle is predicted to reach the last waypoint, from the start."""
+        return self.waypoints[-1].eta_s if self.waypoints else 0.0
 
 
 
@@ -76,7 +83,8 @@ def plan_mission(
     cells, metrics = route.cells, route.metrics
     points = cells[route.marks]
     geo = cells_to_geo(mission.origin, points, mission.grid.resolution)
-    waypoints = [Waypoint(int(x), int(y), p.lat, p.lon) for (x, y), p in zip(points.tolist(), geo, strict=True)]
+    waypoints = [Waypoint(int(x), int(y), p.lat, p.lon, float(t))
+                 for (x, y), p, t in zip(points.tolist(), geo, route.arrivals_s, strict=True)]
     return Plan(settings.algorithm, settings.connectivity, route.turn_cost_m, route.cost, cells, metrics, waypoints,
                 route.expanded,
                 (time.perf_counter() - t0) * 1000.0, route.drive)

@@ -48,6 +48,7 @@ class CompareRow:
     length_m: float | None = None
     turns: int | None = None
     heading_change_deg: float | None = None
+    predicted_s: float | None = None  # the drive's first plan's predicted travel time (travel_time.py)
     travel_s: float | None = None  # simulated
     pivot_s: float | None = None
     driven_m: float | None = None
@@ -58,6 +59,11 @@ class CompareRow:
     violations: int | None = 0  # clearance violation spells (None: the log could not tell)
     goal: bool = False
     error: str = ""
+
+    @property
+    def travel_vs_predicted(self) -> float | None:
+        """Simulated over predicted travel time (1.0: the prediction was right)."""
+        return self.travel_s / self.predicted_s if self.goal and self.travel_s and self.predicted_s else None
 
 
 def plan_figures(row: CompareRow, mission: Mission, known: str, repeats: int) -> None:
@@ -86,6 +92,7 @@ def drive_figures(row: CompareRow, mission: Mission, path: Path, known: str, opt
         row.goal = True
         row.replans, row.replan_ms, row.collisions = s.replans, s.planning_ms, s.collisions
         row.violations = s.clearance_violations
+        row.predicted_s = s.predicted_travel_s
     except PlanningError as e:  # a result, not a failure: the paper's method may dead-end, a goal be walled in
         row.error = str(e)
     finally:

@@ -23,7 +23,8 @@ _COLUMNS = [
     ("plan ms", lambda r: _num(r.plan_ms, 2)), ("expanded", lambda r: _num(r.expanded, 0)),
     ("length m", lambda r: _num(r.length_m, 1)), ("turns", lambda r: _num(r.turns, 0)),
     ("heading change deg", lambda r: _num(r.heading_change_deg, 0)),
-    ("travel s", lambda r: _num(r.travel_s, 1)), ("pivoting s", lambda r: _num(r.pivot_s, 1)),
+    ("predicted s", lambda r: _num(r.predicted_s, 1)), ("travel s", lambda r: _num(r.travel_s, 1)),
+    ("travel/predicted", lambda r: _num(r.travel_vs_predicted, 2)), ("pivoting s", lambda r: _num(r.pivot_s, 1)),
     ("driven m", lambda r: _num(r.driven_m, 1)), ("turns driven", lambda r: _num(r.driven_turns, 0)),
     ("replans", lambda r: str(r.replans)), ("replan ms", lambda r: _num(r.replan_ms, 1)),
     ("collisions", lambda r: str(r.collisions)), ("violations", lambda r: _num(r.violations, 0)),
@@ -89,7 +90,7 @@ def table(rows: list[CompareRow], markdown: bool = False) -> str:
 
 
 def compare_json(rows: list[CompareRow]) -> dict[str, Any]:
-    return {"rows": [asdict(r) for r in rows],
+    return {"rows": [asdict(r) | {"travel_vs_predicted": r.travel_vs_predicted} for r in rows],
             "ratios": [{"mission": m, "planning": p, "travel": t} for m, p, t in ratios(rows)],
             "verdict": verdict(rows)}
 

@@ -87,6 +87,7 @@ class RunSummary:
     """What the run did, for the closing summary."""
 
     travel_s: float = 0.0
+    predicted_travel_s: float | None = None  # what the first plan predicted, from the start (travel_time.py)
     distance_m: float = 0.0
     turns: int = 0
     replans: int = 0
@@ -199,9 +200,13 @@ class MissionRun:
         self.summary.planning_ms += ms
         kind = "replan" if replan else "plan"
         cells, marks, metrics, drive = plan.cells, plan.marks, plan.metrics, plan.drive
+        predicted = float(plan.arrivals_s[-1])
+        if not replan:
+            self.summary.predicted_travel_s = predicted
         mended = f", waypoints re-chosen {drive.repaired}x for the vehicle" if drive.repaired else ""
         self.log.event(kind, "info", f"{kind} from {start}: {len(marks) - 1} waypoints, {metrics.length_m:.1f} m, "
-                       f"{metrics.turns} turns, {plan.expanded} expansions in {ms:.1f} ms{mended}", planning_ms=ms,
+                       f"{metrics.turns} turns, {plan.expanded} expansions in {ms:.1f} ms, predicted travel "
+                       f"{predicted:.1f} s{mended}", planning_ms=ms, predicted_travel_s=predicted,
                        expanded=plan.expanded, length_m=metrics.length_m, turns=metrics.turns,
                        waypoints=len(marks) - 1, start=list(start), **drive.figures())
         if drive.faults:

@@ -14,7 +14,7 @@ Example:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -28,6 +28,7 @@ from rover_planner.planning.paper_astar import paper_astar
 from rover_planner.planning.route import RouteMetrics, move_bearings, route_metrics, turning_point_indices
 from rover_planner.planning.search_core import SearchLimits, free_region_size
 from rover_planner.planning.settings import PlannerSettings, VehicleSettings
+from rover_planner.planning.travel_time import predict_arrivals
 from rover_planner.planning.turn_cost import PivotModel, TurnCosts, auto_turn_cost_m
 
 
@@ -43,6 +44,7 @@ class RoutePlan:
     turn_cost_m: float
     drive: DrivableMarks
     cost: str = "time"
+    arrivals_s: np.ndarray = field(default_factory=lambda: np.zeros(0))  # predicted, per waypoint (travel_time.py)
 
     @property
     def marks(self) -> np.ndarray:
@@ -186,7 +188,11 @@ def plan_route(
     # Every algorithm's route is measured by the mission's cost, so that their figures compare.
     model = pivot_model(vehicle) if settings.cost == "time" else None
     metrics = route_metrics(route, grid.resolution, turn_cost_m, start_heading, model)
-    return RoutePlan(route, metrics, expanded, turn_cost_m, drive, settings.cost)
+    points = (route[drive.marks] + 0.5) * grid.resolution
+    if start_m is not None:
+        points[0] = start_m
+    arrivals = predict_arrivals(points, start_heading, pivot_model(vehicle))
+    return RoutePlan(route, metrics, expanded, turn_cost_m, drive, settings.cost, arrivals)
 
 
 def _search(

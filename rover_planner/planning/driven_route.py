@@ -131,6 +131,18 @@ def _intrusion(points: np.ndarray, before: int, at: int, to: int, blocked: np.nd
 
 
 @njit(cache=True)
+def _intrusions(points: np.ndarray, nodes: np.ndarray, blocked: np.ndarray, res: float, radius: float,
+                wp_radius: float, pivot_deg: float, rejoin_m: float) -> np.ndarray:
+    """_intrusion of every leg nodes[i - 1] -> nodes[i] in turn (having come from nodes[i - 2]), in one call."""
+    out = np.zeros(len(nodes))
+    for i in range(1, len(nodes)):
+        before = nodes[i - 2] if i > 1 else -1
+        out[i] = _intrusion(points, before, nodes[i - 1], nodes[i], blocked, res, radius, wp_radius, pivot_deg,
+                            rejoin_m)
+    return out
+
+
+@njit(cache=True)
 def _choose(points: np.ndarray, nodes: np.ndarray, mandatory: np.ndarray, before: int, blocked: np.ndarray,
             res: float, radius: float, wp_radius: float, pivot_deg: float, rejoin_m: float) -> tuple[np.ndarray, float]:
     """From nodes[0] to nodes[-1] through some of `nodes` (increasing): the least intrusion (the worst
@@ -163,7 +175,7 @@ def _choose(points: np.ndarray, nodes: np.ndarray, mandatory: np.ndarray, before
 
 def mending_is_compiled() -> bool:
     """Whether the waypoint-mending kernels are in numba's on-disk cache."""
-    return is_cached(_choose) and is_cached(_intrusion)
+    return is_cached(_choose) and is_cached(_intrusion) and is_cached(_intrusions)
 
 
 class _Walk:
@@ -178,6 +190,10 @@ class _Walk:
     def intrusion(self, before: int | None, at: int, to: int) -> float:
         """How far what the rover sweeps from node `at` to node `to` comes inside its radius (see _intrusion)."""
         return float(_intrusion(self.points, -1 if before is None else before, at, to, self.blocked, *self.params))
+
+    def intrusions(self, nodes: list[int]) -> np.ndarray:
+        """intrusion() of each leg along `nodes` (0 for the first node)."""
+        return _intrusions(self.points, np.array(nodes, dtype=np.int64), self.blocked, *self.params)
 
     def choose(self, before: int | None, lo: int, hi: int, near: list[int]) -> tuple[list[int], float] | None:
         """Waypoints from node `lo` to node `hi` among `near` (see _choose); None when none can be driven."""
@@ -215,6 +231,9 @@ def drivable_marks(
     here = centres[0] if start_m is None else np.asarray(start_m, dtype=float)
     walk = _Walk(np.vstack([here, centres]), {int(g) + 1 for g in goal_at}, blocked, res, model)
     targets = [int(m) + 1 for m in marks[1:]]
+    depths = walk.intrusions([0, *targets])
+    if not depths.any():  # the usual case, checked in one compiled pass: every leg drives clear as it is
+        return DrivableMarks(np.array([0, *marks[1:]], dtype=np.int64), 0, [], 0.0)
     out: list[int] = [0]
     repaired = 0
     k = 0
@@ -250,8 +269,7 @@ def drivable_marks(
         k = hi_k + 1
         repaired += 1
     faulty, worst_m = [], 0.0
-    for i in range(1, len(out)):
-        depth = walk.intrusion(out[i - 2] if i > 1 else None, out[i - 1], out[i])
+    for i, depth in enumerate(walk.intrusions(out)):
         if depth > 0.0:
             faulty.append((max(out[i - 1] - 1, 0), out[i] - 1))
             worst_m = max(worst_m, depth)

@@ -89,20 +89,18 @@ def margin_cost(blocked: np.ndarray, radius_cells: float, margin_cells: float, w
     of the vehicle's tracking error, yet still squeezes through a passage where there is no other way.
     """
     cost = np.zeros(blocked.shape)
-    if margin_cells <= 0 or weight <= 0 or not blocked.any():
-        return cost
     outer = radius_cells + margin_cells
-    nearest = np.full(blocked.shape, np.inf)
     r = int(np.ceil(outer + 0.5))
+    near = [(ox, oy, g) for oy in range(-r, r + 1) for ox in range(-r, r + 1)
+            if (ox, oy) != (0, 0) and (g := _gap(ox, oy)) < outer]
+    if margin_cells <= 0 or weight <= 0 or not near or not blocked.any():
+        return cost  # no cell centre lies in the margin (e.g. 1 m cells, a margin under half a cell)
+    nearest = np.full(blocked.shape, np.inf)
     h, w = blocked.shape
-    for oy in range(-r, r + 1):
-        for ox in range(-r, r + 1):
-            gap = _gap(ox, oy)
-            if (ox, oy) == (0, 0) or gap >= outer:
-                continue
-            src = blocked[max(0, -oy) : h - max(0, oy), max(0, -ox) : w - max(0, ox)]
-            view = nearest[max(0, oy) : h - max(0, -oy), max(0, ox) : w - max(0, -ox)]
-            np.minimum(view, np.where(src, gap, np.inf), out=view)
+    for ox, oy, gap in near:
+        src = blocked[max(0, -oy) : h - max(0, oy), max(0, -ox) : w - max(0, ox)]
+        view = nearest[max(0, oy) : h - max(0, -oy), max(0, ox) : w - max(0, -ox)]
+        np.minimum(view, np.where(src, gap, np.inf), out=view)
     inside = nearest < outer
     cost[inside] = weight * np.clip((outer - nearest[inside]) / margin_cells, 0.0, 1.0)
     cost[blocked] = 0.0

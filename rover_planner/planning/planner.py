@@ -68,6 +68,7 @@ def warm_up() -> None:
     # first replan that needs them, they would cost seconds while the rover drives on.
     jog = np.array([[0, 0], [1, 0], [1, 1], [2, 1], [2, 2]])
     drivable_marks(jog, np.arange(5), np.array([4]), free, 1.0, DriveModel(0.1, 1.2, 30.0, 1.0))
+    predict_arrivals(jog.astype(float), 0.0, PivotModel(1.0, 1.0, 60.0, 60.0, 0.0))
 
 
 def resolve_turn_cost_m(settings: PlannerSettings, vehicle: VehicleSettings) -> float:

@@ -22,11 +22,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from rover_planner.planning.moves import angle_between
 from rover_planner.planning.turn_cost import PivotModel
 
 
+@njit(cache=True)
 def leg_time_s(length: float, v0: float, v1: float, cruise: float, accel: float) -> tuple[float, float]:
     """Seconds to drive `length` metres entering at `v0` and leaving at no more than `v1` (m/s), accelerating
     and braking at `accel` up to `cruise`; and the speed it leaves at (v1, or less if the leg is too short
@@ -59,15 +61,21 @@ def predict_arrivals(points_m: np.ndarray, start_heading: float | None, model: P
     bearings = np.degrees(np.arctan2(d[:, 0], d[:, 1])) % 360.0
     turns = angle_between(bearings[:-1], bearings[1:])
     stops = np.append(model.pivots(turns), True)  # stopped at the end of leg i?
-    t = 0.0
-    if start_heading is not None:
-        t += float(model.start_s(angle_between(start_heading, bearings[0])))
-    v = 0.0
-    for i, length in enumerate(lengths):
-        leg_s, v = leg_time_s(float(length), v, 0.0 if stops[i] else model.speed_m_s, model.speed_m_s,
-                              model.accel_m_s2)
-        t += leg_s
-        arrivals[i + 1] = t
-        if stops[i] and i < len(turns):
-            t += model.pivot_delay_s + float(turns[i]) / model.pivot_rate_deg_s
+    pauses = np.append(np.where(stops[:-1], model.pivot_delay_s + turns / model.pivot_rate_deg_s, 0.0), 0.0)
+    t0 = 0.0 if start_heading is None else float(model.start_s(angle_between(start_heading, bearings[0])))
+    arrivals[1:] = _drive(lengths, stops, pauses, t0, model.speed_m_s, model.accel_m_s2)
     return arrivals
+
+
+@njit(cache=True)
+def _drive(lengths: np.ndarray, stops: np.ndarray, pauses: np.ndarray, t: float, cruise: float,
+           accel: float) -> np.ndarray:
+    """Arrival time at the end of each leg: the speed carries over corners driven through."""
+    out = np.empty(len(lengths))
+    v = 0.0
+    for i in range(len(lengths)):
+        leg_s, v = leg_time_s(lengths[i], v, 0.0 if stops[i] else cruise, cruise, accel)
+        t += leg_s
+        out[i] = t
+        t += pauses[i]
+    return out

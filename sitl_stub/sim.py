@@ -138,6 +138,7 @@ class Simulator:
         self.stopped = False
         # Per-step caches: geodetic conversions and the lidar scan cost more than the physics.
         self._local_cache: dict[int, tuple[float, float]] = {}
+        self._target_cache: dict[tuple[float, float], tuple[float, float]] = {}
         self._home_local = geo_to_enu(self.origin, self.home)[:2]
         self._geo_at: tuple[float, GeoPoint] | None = None
         self._scan_at: tuple[float, np.ndarray] | None = None
@@ -407,9 +408,13 @@ class Simulator:
             self._complete()
 
     def _target(self, item: Item) -> tuple[float, float]:
-        """Where a (copied) navigation command goes, in metres: from the copy, not from storage."""
-        e, n, _ = geo_to_enu(self.origin, GeoPoint(item.lat, item.lon, self.origin.alt))
-        return e, n
+        """Where a (copied) navigation command goes, in metres: from the copy, not from storage (the
+        conversion kept per lat/lon, as it is asked for every step)."""
+        key = (item.lat, item.lon)
+        if key not in self._target_cache:
+            e, n, _ = geo_to_enu(self.origin, GeoPoint(item.lat, item.lon, self.origin.alt))
+            self._target_cache[key] = (e, n)
+        return self._target_cache[key]
 
     def _stops_at(self, seq: int, target: tuple[float, float]) -> bool:
         """Whether to arrive stopped: at the last item, or (skid steering) before a turn sharp enough to pivot."""

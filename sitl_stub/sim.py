@@ -95,6 +95,10 @@ class Simulator:
         self.sysid = sysid
         self.speedup = speedup
         self.world = World(mission.world.blocked, mission.world.resolution)
+        # Load the compiled footprint and lidar kernels now, not at the first step: a vehicle that is
+        # already talking must not fall silent for the moment that takes.
+        self.world.collides(0.0, 0.0, 0.0)
+        self.world.scan(0.0, 0.0, 0.0, 0.0, np.zeros(1))
         self.origin = mission.origin
         res = mission.grid.resolution
         self.vehicle = VehicleState((mission.start[0] + 0.5) * res, (mission.start[1] + 0.5) * res,

@@ -18,9 +18,11 @@ Example:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 
 @dataclass(frozen=True)
@@ -30,56 +32,60 @@ class World:
     blocked: np.ndarray
     resolution: float
 
-    def _blocked_at(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-        h, w = self.blocked.shape
-        cx = np.floor(xs / self.resolution).astype(np.int64)
-        cy = np.floor(ys / self.resolution).astype(np.int64)
-        inside = (cx >= 0) & (cy >= 0) & (cx < w) & (cy < h)
-        out = np.zeros(xs.shape, dtype=bool)
-        out[inside] = self.blocked[cy[inside], cx[inside]]
-        return out
-
     def collides(self, x: float, y: float, radius: float) -> bool:
         """Whether a disc of `radius` metres at (x, y) overlaps a blocked cell or leaves the map."""
-        r = self.resolution
-        h, w = self.blocked.shape
-        if x - radius < 0 or y - radius < 0 or x + radius > w * r or y + radius > h * r:
-            return True
-        x0, x1 = int((x - radius) // r), int((x + radius) // r)
-        y0, y1 = int((y - radius) // r), int((y + radius) // r)
-        cells = self.blocked[y0 : y1 + 1, x0 : x1 + 1]
-        if not cells.any():
-            return False
-        cy, cx = np.nonzero(cells)
-        # Nearest point of each blocked cell's square to the disc centre.
-        nx = np.clip(x, (cx + x0) * r, (cx + x0 + 1) * r)
-        ny = np.clip(y, (cy + y0) * r, (cy + y0 + 1) * r)
-        # A zero radius is a point: it collides inside a blocked cell.
-        return bool((np.hypot(nx - x, ny - y) < max(radius, 1e-9)).any())
+        return bool(_collides(self.blocked, self.resolution, x, y, radius))
 
     def scan(self, x: float, y: float, heading: float, range_m: float, angles: np.ndarray) -> np.ndarray:
         """Distance (m) to the first obstacle along each ray at `angles` (degrees clockwise
         from `heading`); inf where nothing lies within `range_m`."""
-        step = self.resolution / 4.0
-        ts = np.arange(step, range_m + step / 2, step)
-        rad = np.radians(heading + np.asarray(angles, dtype=float))
-        xs = x + np.sin(rad)[:, None] * ts[None, :]
-        ys = y + np.cos(rad)[:, None] * ts[None, :]
-        hit = self._blocked_at(xs.ravel(), ys.ravel()).reshape(xs.shape)
-        first = np.argmax(hit, axis=1)
-        found = hit.any(axis=1)
-        # Sampling finds the first blocked cell; the slab method gives the exact distance into it.
-        dx, dy = np.sin(rad), np.cos(rad)
-        hx, hy = xs[np.arange(len(rad)), first], ys[np.arange(len(rad)), first]
-        r = self.resolution
-        cx, cy = np.floor(hx / r) * r, np.floor(hy / r) * r
-        with np.errstate(divide="ignore", invalid="ignore"):
-            entry = np.maximum(_slab_entry(x, dx, cx, cx + r), _slab_entry(y, dy, cy, cy + r))
-        return np.where(found, np.clip(entry, 0.0, ts[first]), np.inf)
+        return _scan(self.blocked, self.resolution, x, y, heading, range_m, np.asarray(angles, dtype=np.float64))
 
 
-def _slab_entry(origin: float, direction: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+# Compiled: the simulator checks the footprint every quarter cell of every step and casts 72 rays
+# ten times a second, which in numpy took a third of its step time.
+@njit(cache=True)
+def _collides(blocked: np.ndarray, r: float, x: float, y: float, radius: float) -> bool:
+    h, w = blocked.shape
+    if x - radius < 0 or y - radius < 0 or x + radius > w * r or y + radius > h * r:
+        return True
+    reach = max(radius, 1e-9)  # a zero radius is a point: it collides inside a blocked cell
+    for cy in range(int((y - radius) // r), int((y + radius) // r) + 1):
+        for cx in range(int((x - radius) // r), int((x + radius) // r) + 1):
+            if blocked[cy, cx]:
+                # Nearest point of the blocked cell's square to the disc centre.
+                nx = min(max(x, cx * r), (cx + 1) * r)
+                ny = min(max(y, cy * r), (cy + 1) * r)
+                if math.hypot(nx - x, ny - y) < reach:
+                    return True
+    return False
+
+
+@njit(cache=True)
+def _slab_entry(origin: float, direction: float, lo: float, hi: float) -> float:
     """Ray parameter where the ray enters the slab [lo, hi] (-inf when parallel to it)."""
-    t1 = (lo - origin) / direction
-    t2 = (hi - origin) / direction
-    return np.where(direction == 0, -np.inf, np.minimum(t1, t2))
+    if direction == 0.0:
+        return -math.inf
+    return min((lo - origin) / direction, (hi - origin) / direction)
+
+
+@njit(cache=True)
+def _scan(blocked: np.ndarray, r: float, x: float, y: float, heading: float, range_m: float,
+          angles: np.ndarray) -> np.ndarray:
+    h, w = blocked.shape
+    step = r / 4.0
+    n = math.ceil((range_m - step / 2) / step)  # samples at step, 2 step, .. below range + step / 2
+    out = np.full(len(angles), np.inf)
+    for i in range(len(angles)):
+        rad = math.radians(heading + angles[i])
+        dx, dy = math.sin(rad), math.cos(rad)
+        for j in range(n):
+            t = step * (j + 1)
+            hx, hy = x + dx * t, y + dy * t
+            cx, cy = math.floor(hx / r), math.floor(hy / r)
+            if 0 <= cx < w and 0 <= cy < h and blocked[cy, cx]:
+                # Sampling finds the first blocked cell; the slab method gives the exact distance into it.
+                entry = max(_slab_entry(x, dx, cx * r, cx * r + r), _slab_entry(y, dy, cy * r, cy * r + r))
+                out[i] = min(max(entry, 0.0), t)
+                break
+    return out

@@ -14,15 +14,17 @@ from rover_planner.planning.amended_astar import AmendedAStar
 from rover_planner.planning.route import move_bearings
 
 
+@pytest.mark.parametrize("heuristic", ["auto", "field"])
 @pytest.mark.parametrize("connectivity", [4, 8])
-def test_learned_heuristic_replans_exactly(connectivity: int) -> None:
+def test_learned_heuristic_replans_exactly(connectivity: int, heuristic: str) -> None:
     rng = np.random.default_rng(3)
     blocked = rng.random((160, 160)) < 0.2
     start, goal = (5, 5), (150, 150)
     blocked[start[1], start[0]] = blocked[goal[1], goal[0]] = False
-    learner = AmendedAStar(blocked, connectivity, turn_cost=3.0, replanning=True)
+    learner = AmendedAStar(blocked, connectivity, turn_cost=3.0, heuristic=heuristic, replanning=True)
     first = learner.plan(start, goal)
     assert first is not None
+    kept = learner.fields.get(goal)
     saved = 0
     here, heading = start, None
     for step in range(4):
@@ -38,6 +40,9 @@ def test_learned_heuristic_replans_exactly(connectivity: int) -> None:
         # The same search without the learned heuristic (and, like it, without dominance pruning).
         fresh = AmendedAStar(blocked, connectivity, turn_cost=3.0, replanning=True).plan(here, goal, heading)
         again = learner.plan(here, goal, heading)
+        if heuristic == "field":  # the field computed for the first plan, kept valid by block()
+            assert learner.fields[goal] is kept
+            assert again is None or again.heuristic == "field"
         if fresh is None:
             assert again is None
             return
@@ -55,12 +60,14 @@ def test_learned_heuristic_replans_exactly(connectivity: int) -> None:
     st.sampled_from([4, 8]),
     st.sampled_from([0.0, 1.0, 3.0]),
     st.lists(st.tuples(st.integers(0, 11), st.integers(0, 11)), min_size=1, max_size=12),
+    st.sampled_from(["auto", "field"]),
 )
-def test_replanning_matches_oracle_on_random_grids(seed, connectivity, turn_cost, new_obstacles):
+def test_replanning_matches_oracle_on_random_grids(seed, connectivity, turn_cost, new_obstacles, heuristic):
+    # With `field`, the replan reuses the distance field computed before the obstacles appeared.
     blocked = np.random.default_rng(seed).random((12, 12)) < 0.2
     start, goal = (0, 0), (11, 11)
     blocked[0, 0] = blocked[11, 11] = False
-    learner = AmendedAStar(blocked, connectivity, turn_cost, replanning=True)
+    learner = AmendedAStar(blocked, connectivity, turn_cost, heuristic=heuristic, replanning=True)
     first = learner.plan(start, goal)
     if first is None or len(first.cells) < 3:
         return

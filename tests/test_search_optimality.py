@@ -10,7 +10,7 @@ from dijkstra_oracle import move_allowed, oracle_cost, oracle_tour_cost
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rover_planner.planning.amended_astar import AmendedAStar, amended_astar
+from rover_planner.planning.amended_astar import AmendedAStar
 from rover_planner.planning.astar import AStar, astar
 from rover_planner.planning.moves import neighbourhood
 from rover_planner.planning.route import route_metrics
@@ -30,6 +30,29 @@ def grid_problems(draw: st.DrawFn) -> tuple[np.ndarray, tuple[int, int], tuple[i
     blocked[start[1], start[0]] = False
     blocked[goal[1], goal[0]] = False
     return blocked, start, goal
+
+
+# How amended finds its heuristic: the geometric one alone (`auto` on a search too short to switch),
+# the distance field from the first expansion, or the field taken up after a few expansions (the
+# open list re-keyed mid-search).
+HEURISTIC_MODES = st.one_of(st.sampled_from(["geometric", "field"]), st.integers(1, 12))
+
+
+def amended_planner(blocked: np.ndarray, connectivity: int, turns: float | TurnCosts, mode: str | int,
+                    cell_cost: np.ndarray | None = None) -> AmendedAStar:
+    planner = AmendedAStar(blocked, connectivity, turns, "field" if mode == "field" else "auto", cell_cost=cell_cost)
+    planner.field_after = mode if isinstance(mode, int) else 10**9
+    return planner
+
+
+def assert_heuristic(result, mode: str | int, connectivity: int) -> None:
+    geometric = "manhattan" if connectivity == 4 else "octile"
+    if mode == "field":
+        assert result.heuristic == "field"
+    elif mode == "geometric" or result.expanded <= mode:
+        assert result.heuristic == geometric
+    else:
+        assert result.heuristic == f"{geometric}+field"
 
 
 def assert_valid_route(
@@ -61,16 +84,19 @@ def test_astar_matches_oracle(problem, connectivity):
     st.sampled_from([4, 8]),
     st.sampled_from([0.0, 0.3, 1.0, 2.5, 7.0]),
     st.one_of(st.none(), st.sampled_from([0.0, 90.0, 180.0, 270.0, 45.0, 30.0, 333.0])),
+    HEURISTIC_MODES,
 )
-def test_amended_matches_oracle(problem, connectivity, turn_cost, start_heading):
+def test_amended_matches_oracle(problem, connectivity, turn_cost, start_heading, mode):
     blocked, start, goal = problem
     expected = oracle_cost(blocked, start, goal, connectivity, turn_cost, start_heading)
-    result = amended_astar(blocked, start, goal, connectivity, turn_cost, start_heading)
+    result = amended_planner(blocked, connectivity, turn_cost, mode).plan(start, goal, start_heading)
     if expected is None:
         assert result is None
         return
     assert result is not None
     assert math.isclose(result.cost, expected, abs_tol=1e-9)
+    if start != goal:
+        assert_heuristic(result, mode, connectivity)
     assert_valid_route(blocked, result.cells, start, goal)
     # The reported cost is the cost of the route actually returned.
     m = route_metrics(result.cells, 1.0, turn_cost, start_heading)
@@ -83,15 +109,16 @@ def test_amended_matches_oracle(problem, connectivity, turn_cost, start_heading)
     st.sampled_from([4, 8]),
     st.sampled_from([0.0, 1.0, 2.5, 7.0]),
     st.one_of(st.none(), st.sampled_from([0.0, 90.0, 200.5])),
+    HEURISTIC_MODES,
 )
-def test_amended_tour_matches_oracle(problem, more_goals, connectivity, turn_cost, start_heading):
+def test_amended_tour_matches_oracle(problem, more_goals, connectivity, turn_cost, start_heading, mode):
     blocked, start, goal = problem
     h, w = blocked.shape
     goals = [goal] + [(x % w, y % h) for x, y in more_goals]
     for gx, gy in goals:
         blocked[gy, gx] = False
     expected = oracle_tour_cost(blocked, start, goals, connectivity, turn_cost, start_heading)
-    result, reached = AmendedAStar(blocked, connectivity, turn_cost).plan_tour(start, goals, start_heading)
+    result, reached = amended_planner(blocked, connectivity, turn_cost, mode).plan_tour(start, goals, start_heading)
     if expected is None:
         assert result is None and reached < len(goals)
         return
@@ -130,8 +157,9 @@ def _prices(model: PivotModel, resolution: float) -> tuple:
     pivot_models,
     st.sampled_from([0.25, 1.0]),
     st.one_of(st.none(), st.sampled_from([0.0, 90.0, 45.0, 200.5])),
+    HEURISTIC_MODES,
 )
-def test_time_cost_tours_match_oracle(problem, more_goals, connectivity, model, resolution, start_heading):
+def test_time_cost_tours_match_oracle(problem, more_goals, connectivity, model, resolution, start_heading, mode):
     # The travel-time cost (pivots above WP_PIVOT_ANGLE, corners driven through) is not linear in the
     # degrees turned: the dominance margin and the turn bound must stay exact for it too.
     blocked, start, goal = problem
@@ -142,7 +170,7 @@ def test_time_cost_tours_match_oracle(problem, more_goals, connectivity, model, 
     turn, first = _prices(model, resolution)
     expected = oracle_tour_cost(blocked, start, goals, connectivity, turn, start_heading, first)
     turns = TurnCosts.travel_time(neighbourhood(connectivity), model, resolution)
-    planner = AmendedAStar(blocked, connectivity, turns)
+    planner = amended_planner(blocked, connectivity, turns, mode)
     result, reached = planner.plan_tour(start, goals, start_heading)
     if expected is None:
         assert result is None and reached < len(goals)
@@ -151,12 +179,16 @@ def test_time_cost_tours_match_oracle(problem, more_goals, connectivity, model, 
     assert math.isclose(result.cost, expected, rel_tol=1e-9, abs_tol=1e-9)
     assert_valid_route(blocked, result.cells, start, goals[-1])
     if len(goals) == 1:
+        # Again towards the same goal: a field the tour computed is reused from the first expansion.
         single = planner.plan(start, goal, start_heading)
         assert single is not None and math.isclose(single.cost, expected, rel_tol=1e-9, abs_tol=1e-9)
+        if start != goal and goal in planner.fields:
+            assert single.heuristic == "field"
 
 
-@given(grid_problems(), st.sampled_from([4, 8]), st.sampled_from([0.0, 2.5]), st.integers(0, 2**31 - 1))
-def test_cell_costs_match_oracle(problem, connectivity, turn_cost, seed):
+@given(grid_problems(), st.sampled_from([4, 8]), st.sampled_from([0.0, 2.5]), st.integers(0, 2**31 - 1),
+       HEURISTIC_MODES)
+def test_cell_costs_match_oracle(problem, connectivity, turn_cost, seed, mode):
     # The soft clearance margin: a cost paid on entering each cell, for astar and amended alike.
     blocked, start, goal = problem
     cell_cost = np.random.default_rng(seed).choice([0.0, 0.5, 3.0], size=blocked.shape)
@@ -166,9 +198,28 @@ def test_cell_costs_match_oracle(problem, connectivity, turn_cost, seed):
         if algorithm == "astar":
             result = AStar(blocked, connectivity, cell_cost=cell_cost).plan(start, goal)
         else:
-            result = AmendedAStar(blocked, connectivity, turn_cost, cell_cost=cell_cost).plan(start, goal)
+            result = amended_planner(blocked, connectivity, turn_cost, mode, cell_cost).plan(start, goal)
         if expected is None:
             assert result is None
             continue
         assert result is not None and math.isclose(result.cost, expected, abs_tol=1e-9)
         assert_valid_route(blocked, result.cells, start, goal)
+
+
+@given(grid_problems(), st.sampled_from([4, 8]), st.integers(0, 2**31 - 1), st.booleans())
+def test_distance_field_is_the_oracles_distance(problem, connectivity, seed, costly):
+    # The reverse search over cells: from every cell, the least length (and entry costs) to the goal.
+    blocked, _, goal = problem
+    cell_cost = np.random.default_rng(seed).choice([0.0, 0.5, 3.0], size=blocked.shape) if costly else None
+    planner = AmendedAStar(blocked, connectivity, 1.0, cell_cost=cell_cost)
+    field = planner.workspace.distance_field(goal)
+    h, w = blocked.shape
+    for y in range(h):
+        for x in range(w):
+            c = planner.workspace.cell_index(x, y)
+            expected = None if blocked[y, x] else oracle_cost(blocked, (x, y), goal, connectivity, 0.0, None,
+                                                             cell_cost=cell_cost)
+            if expected is None:
+                assert field.dist[c] == math.inf and field.dead[c] == 1
+            else:
+                assert math.isclose(field.dist[c], expected, abs_tol=1e-9) and field.dead[c] == 0

@@ -37,13 +37,21 @@ Example:
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from functools import partial
 
 import numpy as np
 
 from rover_planner.planning.astar import heuristic_kind
 from rover_planner.planning.moves import neighbourhood
-from rover_planner.planning.search_core import SearchLimits, SearchResult, SearchWorkspace
+from rover_planner.planning.search_core import DistanceField, SearchLimits, SearchResult, SearchWorkspace
 from rover_planner.planning.turn_cost import TurnCosts
+
+# `auto` turns to the distance field after this many expansions per free cell of the map: by then the
+# search has spent about what the reverse search costs (~0.3 of an expansion per cell), so it pays
+# for itself on long searches and costs little on short ones (benchmarks/README.md).
+FIELD_AFTER_PER_CELL = 1.0
+FIELD_CACHE_BYTES = 1 << 30  # distance fields kept per planner, most recently used first
 
 
 class AmendedAStar:
@@ -53,6 +61,13 @@ class AmendedAStar:
     goal, so that after `block()` adds obstacles (as the rover discovers them) a plan
     from the rover's current cell and heading expands only what the change affects.
     `cell_cost[y, x]` (cells of driving) is paid on entering a cell, as SearchWorkspace says.
+
+    `heuristic`: `manhattan` (4-connected), `octile` or `euclidean` plus the turn bound; `field`,
+    the exact distance to the goal over cells from one reverse search (SearchWorkspace.distance_field)
+    plus the turn bound; or `auto`, the tightest geometric one, switching to the field when the
+    search has run long enough for the reverse search to pay. Fields are kept per goal (tours come
+    back to goals, replans go to the same one) and stay valid lower bounds after `block()`; a goal
+    with a field kept uses it at once.
 
     Example:
         >>> import numpy as np
@@ -80,13 +95,39 @@ class AmendedAStar:
                 raise ValueError(f"turn_cost must be >= 0, not {turn_cost}")
             turn_cost = TurnCosts.linear(self.moves, turn_cost)
         self.turns = turn_cost
-        self.h_kind = heuristic_kind(heuristic, connectivity)
+        self.heuristic = heuristic
+        self.h_kind = heuristic_kind("auto" if heuristic == "field" else heuristic, connectivity)
         self.workspace = SearchWorkspace(blocked, self.moves, n_headings=connectivity, learn=replanning,
                                          cell_cost=cell_cost)
+        self.field_after = int(FIELD_AFTER_PER_CELL * np.count_nonzero(~np.asarray(blocked, dtype=bool)))
+        self.fields: dict[tuple[int, int], DistanceField] = {}  # most recently used last
 
     def block(self, cells: np.ndarray) -> None:
         """Mark (N, 2) cells (x, y) as obstacles for the following plans."""
-        self.workspace.block(cells)
+        index = self.workspace.block(cells)
+        for kept in self.fields.values():
+            kept.block(index)
+
+    def _field(self, goal: tuple[int, int]) -> DistanceField:
+        """The distance field to `goal`: kept, or computed and kept (dropping the least recently used
+        beyond FIELD_CACHE_BYTES)."""
+        kept = self.fields.pop(goal, None)
+        if kept is None:
+            kept = self.workspace.distance_field(goal)
+            per_field = kept.dist.nbytes + kept.dead.nbytes
+            while self.fields and (len(self.fields) + 1) * per_field > FIELD_CACHE_BYTES:
+                del self.fields[next(iter(self.fields))]
+        self.fields[goal] = kept
+        return kept
+
+    def _field_plan(self, goal: tuple[int, int]) -> tuple[Callable[[], DistanceField] | None, int]:
+        """Whether and when the search towards `goal` turns to the distance field."""
+        if self.heuristic not in ("auto", "field"):
+            return None, 0
+        source = partial(self._field, goal)
+        if self.heuristic == "field" or goal in self.fields:
+            return source, 0
+        return source, self.field_after
 
     def plan(
         self,
@@ -99,9 +140,10 @@ class AmendedAStar:
 
         `start_heading` is a compass bearing in degrees (0 = north, 90 = east).
         """
+        source, after = self._field_plan(goal)
         return self.workspace.run(
             start, goal, turns=self.turns, start_g=self.turns.start_costs(self.moves, start_heading),
-            h_kind=self.h_kind, limits=limits,
+            h_kind=self.h_kind, limits=limits, field_source=source, field_after=after,
         )
 
     def plan_tour(
@@ -128,9 +170,10 @@ class AmendedAStar:
             if goal == here:  # a repeated goal: nothing to drive
                 continue
             last = all(g == goal for g in goals[i:])
+            source, after = self._field_plan(goal)
             leg = self.workspace.run(
                 here, goal, turns=self.turns, start_g=start_g, h_kind=self.h_kind, limits=limits,
-                collect_arrivals=None if last else float(turn.max()),
+                collect_arrivals=None if last else float(turn.max()), field_source=source, field_after=after,
             )
             if leg is None:
                 return None, i
@@ -145,7 +188,8 @@ class AmendedAStar:
             legs.append((leg, via))
             here = goal
         if not legs:
-            return SearchResult(np.array([start], dtype=np.int64), 0.0, 0, time.perf_counter() - t0), len(goals)
+            return SearchResult(np.array([start], dtype=np.int64), 0.0, 0, time.perf_counter() - t0,
+                                heuristic="none"), len(goals)
         # Walk back from the last leg: each leg began in the heading the previous one realised.
         final = legs[-1][0]
         pieces = [final.cells]
@@ -155,7 +199,10 @@ class AmendedAStar:
             pieces.append(route.cells[:-1])
             heading = route.start_heading
         cells = np.concatenate(pieces[::-1])
-        return SearchResult(cells, final.cost, expanded, time.perf_counter() - t0, heading), len(goals)
+        # Each leg decides its own heuristic; say each one used, in order, once.
+        heuristic = ", ".join(dict.fromkeys(leg.heuristic for leg, _ in legs))
+        return SearchResult(cells, final.cost, expanded, time.perf_counter() - t0, heading, heuristic=heuristic,
+                            field_s=sum(leg.field_s for leg, _ in legs)), len(goals)
 
 
 def amended_astar(

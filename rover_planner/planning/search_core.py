@@ -14,6 +14,12 @@ which breaks ties towards the deeper node for free. The Python driver enforces t
 time and expansion limits by running the kernel in bounded slices, and grows the
 buffers when they fill.
 
+Besides the geometric distances (Manhattan, octile, Euclidean) h can read a distance
+field: exact distances to the goal over cells from one reverse Dijkstra (`distance_field`,
+a quarter or an eighth of the states), plus the same turn bound. The two bound the two
+additive parts of the cost (driving, turning), so their sum is admissible and
+consistent; a search may switch to it part-way (`field_after`), re-keying its open list.
+
 Example:
     >>> import numpy as np
     >>> from rover_planner.planning.moves import neighbourhood
@@ -26,6 +32,7 @@ Example:
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -43,6 +50,7 @@ from rover_planner.planning.turn_cost import N_CLASSES, TurnCosts
 H_EUCLIDEAN = 0
 H_MANHATTAN = 1
 H_OCTILE = 2
+H_FIELD = 3  # the distance field: exact distances to the goal over cells (distance_field)
 
 _FOUND = 0
 _EXHAUSTED = 1
@@ -55,6 +63,9 @@ _CLOSED = np.uint8(0x80)
 _NO_PARENT = np.uint8(0x0F)
 
 _SLICE_EXPANSIONS = 1 << 14  # a few milliseconds between limit checks
+_H_NAMES = {H_EUCLIDEAN: "euclidean", H_MANHATTAN: "manhattan", H_OCTILE: "octile"}
+_NO_FIELD = np.zeros(0)
+_FIELD_CELL_COST_CAP = 64.0  # cells: see SearchWorkspace.distance_field
 _SQRT2_MINUS_1 = 0.41421356237309515
 
 
@@ -77,15 +88,45 @@ class SearchResult:
     start_heading: int = 0  # index of the heading the route left the start in
     # With collect_arrivals: the best route arriving in each heading k that can beat turning on the spot.
     arrivals: dict[int, SearchResult] = field(default_factory=dict)
+    # The distance heuristic the search used: "manhattan", "octile", "euclidean", "field" (the distance
+    # field from the first expansion), e.g. "octile+field" (switched to it during the search), or
+    # "none" (already at the goal).
+    heuristic: str = ""
+    field_s: float = 0.0  # of elapsed_s, the time spent computing the distance field (0 when reused)
+
+
+@dataclass
+class DistanceField:
+    """Exact distances to one goal over cells, for the H_FIELD heuristic.
+
+    `dist[c]` is the least length (plus entry costs) of a route from padded cell c to the goal by the
+    search's moves, inf where none exists; `dead[c]` is 1 for blocked cells and cells that cannot
+    reach the goal, and the search reads it instead of the blocked array, so it never pushes a
+    state that cannot reach the goal. Obstacles added later (`block`) only lengthen routes, so the
+    old distances stay an admissible and consistent lower bound: only `dead` needs updating.
+    """
+
+    goal: tuple[int, int]
+    dist: np.ndarray  # float64 per padded cell
+    dead: np.ndarray  # uint8 per padded cell
+    reached: int  # cells the reverse search reached
+    elapsed_s: float
+
+    def block(self, cells: np.ndarray) -> None:
+        """Mark padded cell indices blocked."""
+        self.dead[cells] = 1
 
 
 @njit(cache=True, inline="always")
-def _h(nx: int, ny: int, heading: int, gx: int, gy: int, h_kind: int, turning: bool, h_turn: np.ndarray) -> float:
+def _h(nx: int, ny: int, heading: int, gx: int, gy: int, h_kind: int, turning: bool, h_turn: np.ndarray,
+       field_h: float) -> float:
     ox = gx - nx
     oy = gy - ny
     adx = abs(ox)
     ady = abs(oy)
-    if h_kind == H_MANHATTAN:
+    if h_kind == H_FIELD:
+        h = field_h
+    elif h_kind == H_MANHATTAN:
         h = float(adx + ady)
     elif h_kind == H_OCTILE:
         h = max(adx, ady) + _SQRT2_MINUS_1 * min(adx, ady)
@@ -153,7 +194,7 @@ def _refill(rk: np.ndarray, rn: np.ndarray, heads: np.ndarray) -> np.uint64:
 def _expand(
     blocked: np.ndarray, cell_cost: np.ndarray, row: int, shift: int, off: np.ndarray, dx: np.ndarray,
     dy: np.ndarray, edge: np.ndarray, dom: np.ndarray, turn_h: bool, goal: int, h_kind: int, h_turn: np.ndarray,
-    learned: np.ndarray, g: np.ndarray, flags: np.ndarray, touched: np.ndarray, n_touched: int,
+    field: np.ndarray, learned: np.ndarray, g: np.ndarray, flags: np.ndarray, touched: np.ndarray, n_touched: int,
     rk: np.ndarray, rs: np.ndarray, rn: np.ndarray, heads: np.ndarray, queue: np.ndarray, budget: int,
     collect_f: float,
 ) -> tuple[int, int, int, int]:
@@ -162,6 +203,7 @@ def _expand(
     mask = (1 << shift) - 1
     learning = learned.shape[0] > 0
     costly = cell_cost.shape[0] > 0
+    fielded = h_kind == H_FIELD
     # Adaptive A* learns h = C - g from every closed state, which needs each closed g to be
     # optimal; a dominated state may be closed with a worse g, so learning searches keep them.
     pruning = turning and not learning
@@ -244,7 +286,7 @@ def _expand(
                 g[ns] = ng
                 # Amended: the parent is one move back along heading nk; store its heading.
                 flags[ns] = k if turning else d
-                h = _h(x + dx[d], y + dy[d], nk, gx, gy, h_kind, turn_h, h_turn)
+                h = _h(x + dx[d], y + dy[d], nk, gx, gy, h_kind, turn_h, h_turn, field[nc] if fielded else 0.0)
                 if learning and learned[ns] > h:
                     h = learned[ns]
                 free, used = _push(rk, rs, rn, heads, free, used, last, ng + h, ns)
@@ -291,7 +333,7 @@ def _seed(s0: int, start_g: np.ndarray, ox: int, oy: int, h_kind: int, turn_h: b
     for k in range(start_g.shape[0]):
         if start_g[k] < np.inf:
             s = s0 + k
-            h = _h(ox, oy, k, 0, 0, h_kind, turn_h, h_turn)
+            h = _h(ox, oy, k, 0, 0, h_kind, turn_h, h_turn, 0.0)
             if learned.shape[0] > 0 and learned[s] > h:
                 h = learned[s]
             g[s] = start_g[k]
@@ -325,6 +367,115 @@ def _finish(found: int, learn: bool, learned: np.ndarray, g: np.ndarray, flags: 
         s = touched[i]
         g[s] = np.inf
         flags[s] = 0
+
+
+@njit(cache=True)
+def _reverse(blocked: np.ndarray, cell_cost: np.ndarray, off: np.ndarray, step: np.ndarray, goal: int,
+             n_buckets: int, dist: np.ndarray, dead: np.ndarray, nxt: np.ndarray, prv: np.ndarray) -> int:
+    """Dijkstra over cells from the goal: dist[c] becomes the least length (plus entry costs) of any
+    route from c to the goal by the search's moves, and dead[c] is cleared for every cell reached.
+    Returns how many cells it reached.
+
+    No move costs less than one cell, so the open list is Dial's: buckets one cell wide in a ring of
+    `n_buckets` (a power of two above the dearest move). A cell in the bucket being emptied cannot be
+    improved by another in it (that would cost at least one more), so any order within a bucket is
+    exact, and every operation is O(1). Each open cell is in one bucket's doubly linked list
+    (`nxt`, `prv`: one per cell), unlinked when it improves, so the open list needs no more room.
+    """
+    n_moves = off.shape[0]
+    costly = cell_cost.shape[0] > 0
+    ring = n_buckets - 1
+    heads = np.full(n_buckets, -1, dtype=np.int64)
+    if blocked[goal]:
+        return 0
+    dist[goal] = 0.0
+    heads[0], nxt[goal], prv[goal] = goal, -1, -1
+    size, bucket, reached = 1, 0, 0
+    while size > 0:
+        b = bucket & ring
+        u = heads[b]
+        if u < 0:
+            bucket += 1
+            continue
+        w = nxt[u]
+        heads[b] = w
+        if w >= 0:
+            prv[w] = -1
+        size -= 1
+        dead[u] = 0
+        reached += 1
+        # A move from v into u pays u's entry cost; the moves are symmetric, and so is the rule that
+        # a diagonal may not cut a blocked corner (both ways it passes the same two cells).
+        du = dist[u] + cell_cost[u] if costly else dist[u]
+        for d in range(n_moves):
+            v = u + off[d]
+            if blocked[v] or not dead[v]:
+                continue
+            if d & 1 and n_moves == 8 and (blocked[u + off[d - 1]] or blocked[u + off[(d + 1) & 7]]):
+                continue
+            nd = du + step[d]
+            old = dist[v]
+            if nd < old:
+                if old < np.inf:  # open already: out of its bucket
+                    p = prv[v]
+                    w = nxt[v]
+                    if p >= 0:
+                        nxt[p] = w
+                    else:
+                        heads[np.int64(old) & ring] = w
+                    if w >= 0:
+                        prv[w] = p
+                else:
+                    size += 1
+                dist[v] = nd
+                b = np.int64(nd) & ring
+                w = heads[b]
+                nxt[v], prv[v] = w, -1
+                if w >= 0:
+                    prv[w] = v
+                heads[b] = v
+    return reached
+
+
+@njit(cache=True)
+def _rekey(goal: int, row: int, shift: int, geo_kind: int, turn_h: bool, h_turn: np.ndarray, field: np.ndarray,
+           learned: np.ndarray, g: np.ndarray, flags: np.ndarray, touched: np.ndarray, n_touched: int,
+           rk: np.ndarray, rs: np.ndarray, rn: np.ndarray, heads: np.ndarray, queue: np.ndarray) -> None:
+    """Rebuild the open list of a search under way with the distance field's heuristic.
+
+    Every state with a g that is not closed is open; it goes back in once, keyed on g + the field's h,
+    which is at least the geometric h it had (so no key falls below the heap's last minimum). The
+    closed states keep their optimal g, and the search goes on as A* with the new consistent
+    heuristic: still exact. States whose cell cannot reach the goal are dropped, but for a start
+    state standing in a blocked cell (the field has no value there), which keeps its geometric h.
+    """
+    everything = n_touched >= touched.shape[0]
+    n = g.shape[0] if everything else n_touched
+    mask = (1 << shift) - 1
+    gy = goal // row
+    gx = goal - gy * row
+    last = np.uint64(queue[3])
+    heads[:] = -1
+    free, used, size = -1, 0, 0
+    for i in range(n):
+        s = i if everything else touched[i]
+        if g[s] == np.inf or flags[s] & _CLOSED:
+            continue
+        cell = s >> shift
+        y = cell // row
+        x = cell - y * row
+        hf = field[cell]
+        if hf < np.inf:
+            h = _h(x, y, s & mask, gx, gy, H_FIELD, turn_h, h_turn, hf)
+        elif flags[s] & _NO_PARENT == _NO_PARENT:
+            h = _h(x, y, s & mask, gx, gy, geo_kind, turn_h, h_turn, 0.0)
+        else:
+            continue
+        if learned.shape[0] > 0 and learned[s] > h:
+            h = learned[s]
+        free, used = _push(rk, rs, rn, heads, free, used, last, g[s] + h, s)
+        size += 1
+    queue[0], queue[1], queue[2] = free, used, size
 
 
 def free_region_size(blocked: np.ndarray, cell: tuple[int, int], diagonal: bool) -> int:
@@ -434,10 +585,32 @@ class SearchWorkspace:
         """Index of cell (x, y) in the padded grid."""
         return (y + 1) * self.row + x + 1
 
-    def block(self, cells: np.ndarray) -> None:
-        """Mark (N, 2) cells (x, y) blocked; the learned heuristic stays valid."""
+    def block(self, cells: np.ndarray) -> np.ndarray:
+        """Mark (N, 2) cells (x, y) blocked; the learned heuristic stays valid. Returns their padded
+        indices (for the distance fields to the same map)."""
         cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
-        self.blocked[(cells[:, 1] + 1) * self.row + cells[:, 0] + 1] = 1
+        index = (cells[:, 1] + 1) * self.row + cells[:, 0] + 1
+        self.blocked[index] = 1
+        return index
+
+    def distance_field(self, goal: tuple[int, int]) -> DistanceField:
+        """One reverse Dijkstra over cells from `goal`, by the same moves and costs as the search but
+        for the turns: a quarter (4-connected) or an eighth of the (cell, heading) states.
+
+        Entry costs above _FIELD_CELL_COST_CAP count as that much (a lower bound is all the field must
+        be), which keeps the ring of buckets short.
+        """
+        t0 = time.perf_counter()
+        n = self.blocked.shape[0]
+        dist = np.full(n, np.inf)
+        dead = np.ones(n, dtype=np.uint8)
+        costs = np.minimum(self.cell_cost, _FIELD_CELL_COST_CAP)
+        top = float(costs.max()) if costs.shape[0] else 0.0
+        n_buckets = 1 << int(np.ceil(top + float(self.moves.step.max())) + 1).bit_length()
+        links = np.int32 if n < 2**31 else np.int64
+        reached = _reverse(self.blocked, costs, self.off, self.moves.step, self.cell_index(*goal), n_buckets,
+                           dist, dead, np.empty(n, dtype=links), np.empty(n, dtype=links))
+        return DistanceField(tuple(goal), dist, dead, reached, time.perf_counter() - t0)
 
     def _grow(self) -> None:
         self.rk, self.rs, self.rn = (np.concatenate([a, np.empty_like(a)]) for a in (self.rk, self.rs, self.rn))
@@ -452,6 +625,8 @@ class SearchWorkspace:
         h_kind: int,
         limits: SearchLimits = SearchLimits(),
         collect_arrivals: float | None = None,
+        field_source: Callable[[], DistanceField] | None = None,
+        field_after: int = 0,
     ) -> SearchResult | None:
         """A* from `start` to `goal`; None when unreachable. Costs in cells.
 
@@ -459,13 +634,16 @@ class SearchWorkspace:
         `start_g[k]` is the cost already paid to face heading k at the start (inf: not
         allowed). With `collect_arrivals = U` the search goes on after the first
         arrival until f reaches its cost + U, and reports the best route arriving in
-        each heading (for tours, where the next leg depends on it). Raises
+        each heading (for tours, where the next leg depends on it). With `field_source` (which gives
+        the distance field to `goal`), the search starts with the geometric `h_kind` and after
+        `field_after` expansions (0: at once) asks for the field and goes on with h = its distance
+        + the turn bound, re-keying what is open: still exact, since both are consistent. Raises
         PlanningLimitError when `limits` are exceeded.
         """
         t0 = time.perf_counter()
         if tuple(start) == tuple(goal):
             # Already there: no move, so no rotation to pay either.
-            return SearchResult(np.array([start], dtype=np.int64), 0.0, 0, time.perf_counter() - t0)
+            return SearchResult(np.array([start], dtype=np.int64), 0.0, 0, time.perf_counter() - t0, heuristic="none")
         learn = self.learned.shape[0] > 0
         if learn and self.learned_goal != tuple(goal):
             self.learned[:] = 0.0  # learned distances are to one goal only
@@ -479,13 +657,27 @@ class SearchWorkspace:
                           self.learned, self.g, self.flags, self.touched, self.rk, self.rs, self.rn, self.heads,
                           self.queue)
         expanded, found, collect_f = 0, -1, -1.0
+        kind, blocked, dist = h_kind, self.blocked, _NO_FIELD
+        heuristic, field_s = _H_NAMES[h_kind], 0.0
         try:
             while True:
                 budget = min(_SLICE_EXPANSIONS, limits.max_expansions - expanded)
+                if field_source is not None and kind != H_FIELD:
+                    if expanded >= field_after:
+                        t1 = time.perf_counter()
+                        f = field_source()
+                        field_s = time.perf_counter() - t1
+                        _rekey(goal_cell, self.row, self.shift, h_kind, turn_h, h_turn, f.dist, self.learned,
+                               self.g, self.flags, self.touched, n_touched, self.rk, self.rs, self.rn,
+                               self.heads, self.queue)
+                        kind, blocked, dist = H_FIELD, f.dead, f.dist
+                        heuristic = f"{heuristic}+field" if expanded else "field"
+                    else:
+                        budget = min(budget, field_after - expanded)
                 status, hit, n, n_touched = _expand(
-                    self.blocked, self.cell_cost, self.row, self.shift, self.off, m.dx, m.dy, edge, dom,
-                    turn_h, goal_cell, h_kind, h_turn, self.learned, self.g, self.flags, self.touched, n_touched,
-                    self.rk, self.rs, self.rn, self.heads, self.queue, budget, collect_f,
+                    blocked, self.cell_cost, self.row, self.shift, self.off, m.dx, m.dy, edge, dom,
+                    turn_h, goal_cell, kind, h_turn, dist, self.learned, self.g, self.flags, self.touched,
+                    n_touched, self.rk, self.rs, self.rn, self.heads, self.queue, budget, collect_f,
                 )
                 expanded += n
                 if status == _FOUND and collect_f < 0.0:
@@ -495,7 +687,8 @@ class SearchWorkspace:
                         collect_f = float(self.g[found]) + collect_arrivals
                         continue
                 if status == _FOUND or (status == _EXHAUSTED and found >= 0):
-                    return self._result(found, expanded, t0, goal_cell if collect_f >= 0.0 else -1)
+                    best = self._result(found, expanded, t0, goal_cell if collect_f >= 0.0 else -1)
+                    return replace(best, heuristic=heuristic, field_s=field_s)
                 if status == _EXHAUSTED:
                     return None
                 if status == _FULL:

@@ -1,8 +1,8 @@
 """Classic A*: f = g + h over grid cells, the baseline the paper amends.
 
 g is the route length so far, h a consistent lower bound on the length still to
-go: by default Euclidean on 4-connected grids, as in the paper, and octile on
-8-connected ones; Manhattan (tighter, 4-connected only) on request. Among the
+go: by default the tightest for the moves, Manhattan on 4-connected grids and
+octile on 8-connected ones; the paper's Euclidean distance on request. Among the
 many equally short routes A* returns one; it knows nothing of turns.
 8-connected moves never cut a blocked corner.
 
@@ -31,16 +31,11 @@ from rover_planner.planning.search_core import (
 HEURISTICS = ("auto", "euclidean", "manhattan", "octile")
 
 
-def heuristic_kind(name: str, connectivity: int, auto: str = "tightest") -> int:
-    """The kernel's distance heuristic for `name`.
-
-    'auto' is the tightest admissible one (Manhattan, octile), or with ``auto="paper"``
-    the paper's Euclidean distance on 4-connected grids.
-    """
+def heuristic_kind(name: str, connectivity: int) -> int:
+    """The kernel's distance heuristic for `name`; 'auto' is the tightest admissible one for the moves
+    (Manhattan on 4-connected grids, octile on 8-connected), which expands the fewest states."""
     if name == "auto":
-        if connectivity == 8:
-            return H_OCTILE
-        return H_EUCLIDEAN if auto == "paper" else H_MANHATTAN
+        return H_OCTILE if connectivity == 8 else H_MANHATTAN
     if name == "manhattan" and connectivity == 8:
         raise ValueError("the manhattan heuristic over-estimates on an 8-connected grid; use octile")
     kinds = {"euclidean": H_EUCLIDEAN, "manhattan": H_MANHATTAN, "octile": H_OCTILE}
@@ -62,7 +57,7 @@ class AStar:
 
     def __init__(self, blocked: np.ndarray, connectivity: int = 4, heuristic: str = "auto",
                  cell_cost: np.ndarray | None = None) -> None:
-        self.h_kind = heuristic_kind(heuristic, connectivity, auto="paper")
+        self.h_kind = heuristic_kind(heuristic, connectivity)
         self.workspace = SearchWorkspace(blocked, neighbourhood(connectivity), n_headings=1, cell_cost=cell_cost)
 
     def plan(

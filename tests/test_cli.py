@@ -13,7 +13,7 @@ from conftest import MISSIONS
 from rover_planner.mission.waypoint_files import read_waypoint_file
 
 FIELDS = {"algorithm", "connectivity", "turn_cost_m", "length_m", "turns", "heading_change_deg", "cost", "cells",
-          "waypoints", "expanded", "plan_ms", "legs_mended", "legs_not_clear", "intrusion_m"}
+          "waypoints", "expanded", "heuristic", "plan_ms", "legs_mended", "legs_not_clear", "intrusion_m"}
 
 
 def _plan(*args: str) -> subprocess.CompletedProcess[str]:
@@ -29,6 +29,7 @@ def test_plan_json_has_the_documented_fields() -> None:
     assert out["algorithm"] == "amended" and out["connectivity"] == 4
     assert out["cells"][0] == [0, 0] and out["cells"][-1] == [7, 6]
     assert out["turns"] == 1 and out["length_m"] == 13.0
+    assert out["heuristic"] == "manhattan"  # a 10x10 search ends long before the distance field would pay
     assert out["cost"] == pytest.approx(out["length_m"] + out["turn_cost_m"] * out["heading_change_deg"] / 90)
     assert [(w["x"], w["y"]) for w in out["waypoints"]] == [(0, 0), (0, 6), (7, 6)]
     assert (out["legs_mended"], out["legs_not_clear"], out["intrusion_m"]) == (0, 0, 0.0)

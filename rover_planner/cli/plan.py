@@ -47,6 +47,7 @@ def plan_json(mission: Mission, plan: Plan) -> dict:
         "cells": plan.cells.tolist(),
         "waypoints": [{"x": w.x, "y": w.y, "lat": w.lat, "lon": w.lon} for w in plan.waypoints],
         "expanded": plan.expanded,
+        "heuristic": plan.heuristic,
         "plan_ms": plan.plan_ms,
         **plan.drive.figures(),
     }
@@ -63,7 +64,7 @@ def _summary(mission: Mission, plan: Plan, auto: bool) -> str:
         f"route: {m.length_m:.2f} m, {m.turns} turn{'' if m.turns == 1 else 's'} ({m.heading_change_deg:.0f} deg), "
         f"cost {m.cost_m:.2f} m, "
         f"{len(plan.waypoints)} waypoints",
-        f"search: {plan.expanded} expansions in {plan.plan_ms:.1f} ms",
+        f"search: {plan.expanded} expansions in {plan.plan_ms:.1f} ms (heuristic: {plan.heuristic})",
     ]
     mended = plan.drive.repaired
     if mended:

@@ -48,6 +48,7 @@ class Plan:
     expanded: int
     plan_ms: float
     drive: DrivableMarks  # how the waypoints were chosen for the vehicle, and what faults are left
+    heuristic: str = ""  # what the search used (planning/planner.py RoutePlan.heuristic)
 
 
 
@@ -79,7 +80,7 @@ def plan_mission(
     waypoints = [Waypoint(int(x), int(y), p.lat, p.lon) for (x, y), p in zip(points.tolist(), geo, strict=True)]
     return Plan(settings.algorithm, settings.connectivity, route.turn_cost_m, route.cost, cells, metrics, waypoints,
                 route.expanded,
-                (time.perf_counter() - t0) * 1000.0, route.drive)
+                (time.perf_counter() - t0) * 1000.0, route.drive, route.heuristic)
 
 
 def home_point(mission: Mission) -> GeoPoint:

@@ -73,7 +73,7 @@ def paper_astar(
                 cells.append(n)
                 n = parent[n]
             return SearchResult(np.array(cells[::-1], dtype=np.int64), g[node] + p[node], expanded,
-                                time.perf_counter() - t0)
+                                time.perf_counter() - t0, heuristic="euclidean")
         if expanded >= limits.max_expansions:
             raise PlanningLimitError(f"paper method stopped after max_expansions = {limits.max_expansions} expansions")
         if time.perf_counter() - t0 > limits.max_planning_time_s:

@@ -34,8 +34,9 @@ from rover_planner.planning.turn_cost import PivotModel, TurnCosts, auto_turn_co
 @dataclass(frozen=True)
 class RoutePlan:
     """Cells visiting every goal in order, their metrics, the expansions, the cost model and what a
-    90-degree pivot costs in it, and the waypoints among the cells as the vehicle drives them
-    (`drive`: marks, re-choices, faults left)."""
+    90-degree pivot costs in it, the waypoints among the cells as the vehicle drives them
+    (`drive`: marks, re-choices, faults left), and the heuristic(s) the search of the route used
+    (SearchResult.heuristic; a tour names each its legs used, in order)."""
 
     cells: np.ndarray
     metrics: RouteMetrics
@@ -43,6 +44,7 @@ class RoutePlan:
     turn_cost_m: float
     drive: DrivableMarks
     cost: str = "time"
+    heuristic: str = ""
 
     @property
     def marks(self) -> np.ndarray:
@@ -159,7 +161,8 @@ def plan_route(
     limits = SearchLimits(settings.max_planning_time_s, settings.max_expansions)
     model = DriveModel.of(vehicle, grid.resolution)
     margin = planning_margin(grid, settings, vehicle)
-    route, expanded = _search(blocked, margin, grid, start, goals, start_heading, settings, turns, turn_cells, limits)
+    route, expanded, heuristic = _search(blocked, margin, grid, start, goals, start_heading, settings, turns,
+                                         turn_cells, limits)
     drive = _drivable(route, goals, grid, model, start_m)
     # A leg no choice of the route's waypoints drives clear (a one-cell jog beside a pillar, too short
     # to be driven, too tight to be cut): search again with that stretch of route closed, and keep
@@ -174,19 +177,19 @@ def plan_route(
                 if (x, y) not in keep:
                     closed[y, x] = True
         try:
-            other, more = _search(closed, margin, grid, start, goals, start_heading, settings, turns, turn_cells,
-                                  limits)
+            other, more, other_heuristic = _search(closed, margin, grid, start, goals, start_heading, settings,
+                                                   turns, turn_cells, limits)
         except NoRouteError:
             break
         expanded += more
         other_drive = _drivable(other, goals, grid, model, start_m)
         if (other_drive.faults, other_drive.intrusion_m) >= (drive.faults, drive.intrusion_m):
             break
-        route, drive, blocked = other, other_drive, closed
+        route, drive, blocked, heuristic = other, other_drive, closed, other_heuristic
     # Every algorithm's route is measured by the mission's cost, so that their figures compare.
     model = pivot_model(vehicle) if settings.cost == "time" else None
     metrics = route_metrics(route, grid.resolution, turn_cost_m, start_heading, model)
-    return RoutePlan(route, metrics, expanded, turn_cost_m, drive, settings.cost)
+    return RoutePlan(route, metrics, expanded, turn_cost_m, drive, settings.cost, heuristic)
 
 
 def _search(
@@ -200,8 +203,9 @@ def _search(
     turns: TurnCosts,
     turn_cells: float,
     limits: SearchLimits,
-) -> tuple[np.ndarray, int]:
-    """The route's cells over `blocked` by the mission's algorithm, and the expansions it took; `margin`
+) -> tuple[np.ndarray, int, str]:
+    """The route's cells over `blocked` by the mission's algorithm, the expansions and the heuristics it
+    took (each used once, in the order of the legs); `margin`
     is each cell's extra cost; `turns` prices heading changes for amended, `turn_cells` per 90 degrees
     for the paper's literal method (which knows no margin)."""
     diagonal = settings.connectivity == 8
@@ -212,9 +216,9 @@ def _search(
             if tour is None:
                 here, goal = _legs(start, goals)[reached]
                 raise NoRouteError(_unreachable_reason(blocked, here, goal, diagonal))
-            return tour.cells, tour.expanded
+            return tour.cells, tour.expanded, tour.heuristic
         pieces = [np.array([start], dtype=np.int64)]
-        heading, expanded = start_heading, 0
+        heading, expanded, used = start_heading, 0, {}
         astar = None
         if settings.algorithm == "astar":
             astar = AStar(blocked, settings.connectivity, settings.heuristic, cell_cost=margin)
@@ -226,10 +230,11 @@ def _search(
             if leg is None:
                 raise NoRouteError(_unreachable_reason(blocked, here, goal, diagonal))
             expanded += leg.expanded
+            used[leg.heuristic] = None
             pieces.append(leg.cells[1:])
             if len(leg.cells) > 1:
                 heading = float(move_bearings(leg.cells[-2:])[0])
-        return np.concatenate(pieces), expanded
+        return np.concatenate(pieces), expanded, ", ".join(used)
     except MemoryError:
         raise PlanningLimitError(
             f"not enough memory to search a {grid.width}x{grid.height} map "

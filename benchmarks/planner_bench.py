@@ -1,11 +1,13 @@
 """Planner speed against the peers a user would otherwise pick, measured in one run.
 
-Runs the same queries through our `astar` and `amended` (4- and 8-connected) and
-through pyastar2d (4c, 8c) and tcod (`tcod.path`: 4c, and an exact 8c graph that
-never cuts corners), on the Moving AI maps in ../shared/benchmarks/movingai/
-(skipped if absent) and on seeded random grids with 25% blocked cells. Prints per
-map the median ms per query, ratios ours/peer, expanded nodes, whether 8c costs
-equal the scenario's optimal_length, and the mean turns per route.
+Runs the same queries through our `astar` and `amended` (4- and 8-connected; `amended`
+with its `auto` heuristic and with the distance field forced on) and through pyastar2d
+(4c, 8c) and tcod (`tcod.path`: 4c, and an exact 8c graph that never cuts corners), on
+the Moving AI maps in ../shared/benchmarks/movingai/ (skipped if absent) and on seeded
+random grids with 25% blocked cells. Prints per map the median ms per query, ratios
+ours/peer, expanded nodes, the time in the reverse search (the distance field) per
+query and how many queries used it, whether 8c costs equal the scenario's
+optimal_length, and the mean turns per route.
 
     pip install -e '.[bench]'
     python benchmarks/planner_bench.py                 # everything
@@ -53,6 +55,8 @@ class Tally:
     turns: list[int] = field(default_factory=list)
     lengths: list[float] = field(default_factory=list)
     exact: list[bool] = field(default_factory=list)
+    field_ms: list[float] = field(default_factory=list)  # of ms: the reverse search's share
+    fielded: int = 0  # queries whose search used the distance field
 
 
 def path_length_8c(cells: np.ndarray) -> float:
@@ -146,18 +150,24 @@ def peers() -> dict[str, Callable[[np.ndarray], Callable[[Query], np.ndarray | N
     return found
 
 
-def ours(blocked: np.ndarray) -> dict[str, Callable[[Query], tuple[np.ndarray, int] | None]]:
-    planners = {
-        "astar 4c": AStar(blocked, 4, heuristic="manhattan"),
-        "astar 8c": AStar(blocked, 8),
-        "amended 4c": AmendedAStar(blocked, 4, TURN_COST),
-        "amended 8c": AmendedAStar(blocked, 8, TURN_COST),
+def ours(blocked: np.ndarray) -> dict[str, Callable[[Query], tuple[np.ndarray, int, float, str] | None]]:
+    planners: dict[str, Callable[[], AStar | AmendedAStar]] = {
+        "astar 4c": lambda: AStar(blocked, 4),
+        "astar 8c": lambda: AStar(blocked, 8),
+        "amended 4c": lambda: AmendedAStar(blocked, 4, TURN_COST),
+        "amended 8c": lambda: AmendedAStar(blocked, 8, TURN_COST),
+        "amended 4c field": lambda: AmendedAStar(blocked, 4, TURN_COST, heuristic="field"),
+        "amended 8c field": lambda: AmendedAStar(blocked, 8, TURN_COST, heuristic="field"),
     }
 
-    def wrap(planner: AStar | AmendedAStar):
+    def wrap(make: Callable[[], AStar | AmendedAStar]):
+        planner = make()
+
         def run(q: Query):
             r = planner.plan(q.start, q.goal)
-            return None if r is None else (r.cells, r.expanded)
+            if isinstance(planner, AmendedAStar):
+                planner.fields.clear()  # every query a first one: no field reused from an earlier goal
+            return None if r is None else (r.cells, r.expanded, r.field_s, r.heuristic)
 
         return run
 
@@ -177,8 +187,10 @@ def bench_map(name: str, blocked: np.ndarray, queries: list[Query], peer_makers:
             t.ms.append(ms)
             if out is None:
                 continue
-            cells, expanded = out if key in ours_runs else (out, 0)
+            cells, expanded, field_s, heuristic = out if key in ours_runs else (out, 0, 0.0, "")
             t.expanded.append(expanded)
+            t.field_ms.append(field_s * 1000.0)
+            t.fielded += "field" in heuristic
             t.turns.append(route_metrics(cells, 1.0, 0.0, None).turns)
             length = path_length_8c(cells)
             t.lengths.append(length)
@@ -186,20 +198,25 @@ def bench_map(name: str, blocked: np.ndarray, queries: list[Query], peer_makers:
                 t.exact.append(abs(length - q.optimal) <= 1e-4 * max(1.0, q.optimal))
     h, w = blocked.shape
     print(f"\n## {name} ({w}x{h}, {blocked.mean():.0%} blocked, {len(queries)} queries)")
-    print(f"{'planner':16s} {'median ms':>10s} {'expanded':>10s} {'ns/exp':>7s} {'turns':>7s} {'length':>9s} "
-          f"{'8c = optimal':>13s}")
+    print(f"{'planner':16s} {'median ms':>10s} {'expanded':>10s} {'ns/exp':>7s} {'field ms':>9s} {'fielded':>8s} "
+          f"{'turns':>7s} {'length':>9s} {'8c = optimal':>13s}")
     med = {k: statistics.median(t.ms) for k, t in tallies.items()}
     for key, t in tallies.items():
         ours_key = key in ours_runs and t.expanded
         exp = f"{statistics.median(t.expanded):.0f}" if ours_key else "-"
-        # Time per expansion over the whole map's queries: what each state costs the search.
-        per = f"{sum(t.ms) * 1e6 / max(1, sum(t.expanded)):.0f}" if ours_key else "-"
+        # Time per expansion over the whole map's queries, the reverse search's time left out: what each
+        # state costs the forward search.
+        per = f"{(sum(t.ms) - sum(t.field_ms)) * 1e6 / max(1, sum(t.expanded)):.0f}" if ours_key else "-"
+        field_ms = f"{statistics.mean(t.field_ms):.3f}" if ours_key and key.startswith("amended") else "-"
+        fielded = f"{t.fielded}/{len(t.expanded)}" if ours_key and key.startswith("amended") else "-"
         exact = f"{sum(t.exact)}/{len(t.exact)}" if t.exact else "-"
         turns = f"{statistics.mean(t.turns):.1f}" if t.turns else "-"
         length = f"{statistics.mean(t.lengths):.1f}" if t.lengths else "-"
-        print(f"{key:16s} {med[key]:10.3f} {exp:>10s} {per:>7s} {turns:>7s} {length:>9s} {exact:>13s}")
+        print(f"{key:16s} {med[key]:10.3f} {exp:>10s} {per:>7s} {field_ms:>9s} {fielded:>8s} {turns:>7s} {length:>9s} "
+              f"{exact:>13s}")
     pairs = [("astar 4c", "pyastar2d 4c"), ("astar 8c", "pyastar2d 8c"), ("astar 8c", "tcod 8c exact"),
-             ("amended 4c", "pyastar2d 4c"), ("amended 8c", "pyastar2d 8c"), ("astar 4c", "tcod 4c")]
+             ("amended 4c", "pyastar2d 4c"), ("amended 8c", "pyastar2d 8c"), ("astar 4c", "tcod 4c"),
+             ("amended 4c field", "pyastar2d 4c"), ("amended 8c field", "pyastar2d 8c")]
     ratios = [f"{a}/{b} = {med[a] / med[b]:.2f}x" for a, b in pairs if a in med and b in med]
     print("ratios: " + "; ".join(ratios))
     for c in ("4c", "8c"):
@@ -221,6 +238,7 @@ def main(argv: list[str] | None = None) -> int:
     # Warm the compiled core so the first map does not pay for loading it.
     for c in (4, 8):
         AmendedAStar(np.zeros((8, 8), dtype=bool), c, 1.0).plan((0, 0), (7, 7))
+        AmendedAStar(np.zeros((8, 8), dtype=bool), c, 1.0, heuristic="field").plan((0, 0), (7, 7))
         AStar(np.zeros((8, 8), dtype=bool), c).plan((0, 0), (7, 7))
     problems = []
     if (args.maps / "maps").is_dir():
@@ -229,8 +247,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"Moving AI maps not found at {args.maps}: skipped", file=sys.stderr)
     sizes = [1024] if args.quick else [1024, 2048]
     problems += [random_problem(s, max(4, n // 3), args.seed) for s in sizes]
-    print(f"# planner benchmark: turn cost {TURN_COST} cells for amended; astar 4c uses the Manhattan heuristic "
-          "(as pyastar2d's 4c does)")
+    print(f"# planner benchmark: turn cost {TURN_COST} cells for amended; every planner of ours on its auto "
+          "heuristic (astar 4c: Manhattan, as pyastar2d's 4c uses) but 'field' (the distance field forced on)")
     for name, blocked, queries in problems:
         bench_map(name, blocked, queries, peer_makers)
     return 0

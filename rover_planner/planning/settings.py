@@ -32,7 +32,9 @@ class PlannerSettings:
         turn_cost_m (float | None, None): with cost `paper`, the cost of a 90-degree heading change in
             metres of driving; None derives it from the vehicle's pivot time (turn_cost.py).
         heuristic (str, "auto"): `auto`, `euclidean`, `manhattan` (4-connected only) or `octile`;
-            all admissible, so the choice changes the search effort, never the route's cost.
+            all admissible, so the choice changes the search effort, never the route's cost. `auto` is
+            the tightest for the moves (Manhattan, octile); `amended` switches from it to exact
+            distances from a reverse search (the distance field) when its search runs long.
         margin_cost (float, 2.0): what a cell at the edge of the rover's clearance costs extra, in
             cells of driving, falling linearly to 0 at `vehicle.tracking_m` beyond it (grid.margin_cost);
             0 lets routes hug the inflated obstacles.

@@ -38,3 +38,21 @@ def test_the_vehicles_wp_radius_is_planned_for_not_the_missions(tmp_path):
     assert [(e["kind"], e["WP_RADIUS"]) for e in events] == [("vehicle_params", 2.0)]
     assert "the mission says WP_RADIUS 0.3" in events[0]["message"]
     assert shown == [events[0]["message"] + "\n"]  # said on the terminal too, not only in the log
+
+
+def test_the_vehicles_acceleration_and_pivot_rate_are_what_turns_cost(tmp_path):
+    # ArduPilot's ATC_ACCEL_MAX and WP_PIVOT_RATE set what a pivot costs and how long the route takes.
+    mission = wall_mission()
+    with simulator_thread(mission, speedup=10.0) as sim:
+        sim.params.set("ATC_ACCEL_MAX", 0.5)
+        sim.params.set("WP_PIVOT_RATE", 30.0)
+        conn = connect(f"udpout:127.0.0.1:{sim.link.address[1]}")
+        rec = Recorder(tmp_path / "run.mcap")
+        try:
+            run = MissionRun(conn, wait_vehicle(conn, 10), mission, mission.planner, mission.grid.blocked,
+                             show=lambda text: None, log=RunLog(rec, mission))
+            run.read_vehicle_params()
+        finally:
+            conn.close()
+            rec.close()
+    assert (run.mission.vehicle.accel_m_s2, run.mission.vehicle.pivot_rate_deg_s) == (0.5, 30.0)

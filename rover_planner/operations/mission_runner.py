@@ -40,7 +40,7 @@ from rover_planner.common.errors import LinkError, LinkLostError, MissionTransfe
 from rover_planner.mavlink.lockstep import link_clock, recv
 from rover_planner.mavlink.mission_protocol import TIMEOUT_S, MissionClient, mission_items
 from rover_planner.mavlink.param_client import read_params
-from rover_planner.mavlink.vehicle_commands import ROVER_MODES, Vehicle, arm, command, set_mode
+from rover_planner.mavlink.vehicle_commands import ROVER_MODES, Vehicle, command, set_mode
 from rover_planner.mavlink.vehicle_status import arm_when_ready, status_watch, wait_ready
 from rover_planner.mission.geo import GeoPoint, cells_to_geo, geo_to_enu
 from rover_planner.mission.plan import home_point
@@ -78,8 +78,12 @@ ENDED_EARLY_LIMIT = 3  # missions the vehicle ends with goals left, in a row, be
 # ArduPilot's output functions (SERVOn_FUNCTION): what says how the frame steers.
 SKID_FUNCTIONS = {73, 74}  # ThrottleLeft, ThrottleRight
 STEERING_FUNCTION = 26  # GroundSteering
-VEHICLE_PARAMS = ["WP_RADIUS", "WP_PIVOT_ANGLE", "WP_SPEED", "CRUISE_SPEED", "TURN_RADIUS",
-                  *(f"SERVO{n}_FUNCTION" for n in range(1, 17))]
+# What the vehicle's parameters say of how it drives, as the mission's vehicle settings name it, and the unit.
+PLANNED_PARAMS = {"WP_RADIUS": ("wp_radius_m", " m"), "WP_PIVOT_ANGLE": ("pivot_angle_deg", " deg"),
+                  "WP_SPEED": ("speed_m_s", " m/s"), "ATC_ACCEL_MAX": ("accel_m_s2", " m/s/s"),
+                  "WP_PIVOT_RATE": ("pivot_rate_deg_s", " deg/s"), "WP_PIVOT_DELAY": ("pivot_delay_s", " s")}
+ZERO_IS_NO_LIMIT = ("ATC_ACCEL_MAX", "WP_PIVOT_RATE")  # 0 there means unlimited: planned with the mission's
+VEHICLE_PARAMS = [*PLANNED_PARAMS, "CRUISE_SPEED", "TURN_RADIUS", *(f"SERVO{n}_FUNCTION" for n in range(1, 17))]
 
 
 @dataclass
@@ -230,11 +234,11 @@ class MissionRun:
     def start(self) -> None:
         """Wait until the vehicle has booted and knows where it is, ask for telemetry at the lidar's rate,
         plan, upload, start the mission from its first item, arm (waiting out its arming checks) and AUTO."""
-        wait_ready(self.conn, self.vehicle, self.ready_timeout_s, show=lambda text: self.show(text + "\n"))
+        wait_ready(self.conn, self.vehicle, self.ready_timeout_s, show=self._line)
         self.prepare()
         self.plan_and_upload()
         self._start_route(fresh=True)
-        arm_when_ready(self.conn, self.vehicle, self.arm_timeout_s, show=lambda text: self.show(text + "\n"))
+        arm_when_ready(self.conn, self.vehicle, self.arm_timeout_s, show=self._line)
         set_mode(self.conn, self.vehicle, "AUTO")
         self.started_s = self.sim_time_s  # travel counts from here, not from the first position heard (booting)
 
@@ -243,11 +247,11 @@ class MissionRun:
         item 1, arm if it is not, AUTO."""
         self.goals = list(goals)
         try:
-            wait_ready(self.conn, self.vehicle, self.ready_timeout_s, show=lambda text: self.show(text + "\n"))
+            wait_ready(self.conn, self.vehicle, self.ready_timeout_s, show=self._line)
             self.plan_and_upload()
             self._start_route()
             if not self.armed:
-                arm_when_ready(self.conn, self.vehicle, self.arm_timeout_s, show=lambda text: self.show(text + "\n"))
+                arm_when_ready(self.conn, self.vehicle, self.arm_timeout_s, show=self._line)
             set_mode(self.conn, self.vehicle, "AUTO")
         except RoverPlannerError:
             self.goals = []
@@ -425,7 +429,7 @@ class MissionRun:
             self.link_lost = True
             text = f"link lost: no heartbeat from vehicle {self.vehicle.sysid} for {LINK_LOST_S:g} s; waiting"
             self.log.event("link_lost", "warning", text)
-            self.show(text + "\n")
+            self._line(text)
 
     def ask_telemetry(self) -> None:
         """Position and attitude as often as the lidar, so that each report is placed from a pose
@@ -440,26 +444,25 @@ class MissionRun:
 
     def read_vehicle_params(self) -> None:
         """Plan for the vehicle as it is set up, and say so: its WP_RADIUS and WP_PIVOT_ANGLE decide which legs
-        it passes over and which corners it cuts (driven_route.py), its WP_SPEED (CRUISE_SPEED when 0) how fast
-        it goes, whatever the mission file says; its SERVOn_FUNCTIONs whether it can pivot at all."""
+        it passes over and which corners it cuts (driven_route.py), its WP_SPEED (CRUISE_SPEED when 0),
+        ATC_ACCEL_MAX, WP_PIVOT_RATE and WP_PIVOT_DELAY what a turn costs and how long the route takes
+        (turn_cost.py, travel_time.py), whatever the mission file says; its SERVOn_FUNCTIONs whether it can
+        pivot at all. An ATC_ACCEL_MAX or WP_PIVOT_RATE of 0 (no limit) leaves the mission's figure."""
         got = read_params(self.conn, self.vehicle, VEHICLE_PARAMS)
         v = self.mission.vehicle
-        speed = got.get("WP_SPEED") or got.get("CRUISE_SPEED")
-        said = {"WP_RADIUS": v.acceptance_radius_m(self.res), "WP_PIVOT_ANGLE": v.pivot_angle_deg,
-                "WP_SPEED": v.speed_m_s}
-        heard = {"WP_RADIUS": got.get("WP_RADIUS"), "WP_PIVOT_ANGLE": got.get("WP_PIVOT_ANGLE"), "WP_SPEED": speed}
-        heard = {k: x for k, x in heard.items() if x is not None}
+        said = {name: getattr(v, attr) for name, (attr, _) in PLANNED_PARAMS.items()}
+        said["WP_RADIUS"] = v.acceptance_radius_m(self.res)
+        heard = {name: got.get(name) for name in PLANNED_PARAMS}
+        heard["WP_SPEED"] = got.get("WP_SPEED") or got.get("CRUISE_SPEED")
+        heard = {k: x for k, x in heard.items() if x is not None and (x > 0 or k not in ZERO_IS_NO_LIMIT)}
         differ = {k: x for k, x in heard.items() if abs(x - said[k]) > 1e-4 * max(abs(said[k]), 1.0)}
         if differ:
             self.mission = replace(self.mission, vehicle=replace(
-                v, wp_radius_m=differ.get("WP_RADIUS", v.wp_radius_m),
-                pivot_angle_deg=differ.get("WP_PIVOT_ANGLE", v.pivot_angle_deg),
-                speed_m_s=differ.get("WP_SPEED", v.speed_m_s)))
+                v, **{PLANNED_PARAMS[k][0]: x for k, x in differ.items()}))
         functions = {int(x) for k, x in got.items() if k.startswith("SERVO")}
         frame = ("skid-steer" if functions >= SKID_FUNCTIONS else
                  "Ackermann (car) steering" if STEERING_FUNCTION in functions else None)
-        units = {"WP_RADIUS": " m", "WP_PIVOT_ANGLE": " deg", "WP_SPEED": " m/s"}
-        figures = ", ".join(f"{k} {x:g}{units[k]}" for k, x in heard.items())
+        figures = ", ".join(f"{k} {x:g}{PLANNED_PARAMS[k][1]}" for k, x in heard.items())
         mission_says = ", ".join(f"{k} {said[k]:g}" for k in differ)
         if heard or frame:
             self._notice("vehicle_params", f"vehicle {self.vehicle.sysid}: {frame or 'frame unknown'}"
@@ -472,16 +475,22 @@ class MissionRun:
                          "so it swings wide of the route's sharp corners and turns (planned for pivot turns); "
                          "clearance is watched and every violation reported")
 
+    def _line(self, text: str) -> None:
+        """One line on the terminal."""
+        self.show(text + "\n")
+
     def _notice(self, kind: str, text: str, severity: str = "warning", **fields: Any) -> None:
         """Something the user should know now: on the terminal as well as in the log."""
         self.log.event(kind, severity, text, **fields)
-        self.show(text + "\n")
+        self._line(text)
 
     def _recover(self, what: str) -> None:
         """The vehicle is heard again, or has rebooted: from where it is now, check it still holds our
         mission (re-plan and re-upload if not), arm it if it is not, and resume AUTO. The message rates
-        are asked for again: a vehicle that restarted has forgotten them."""
+        are asked for again: a vehicle that restarted has forgotten them. A vehicle that restarted also boots
+        and finds its position again first: it is waited for, and armed once its checks pass, as at the start."""
         self.ask_telemetry()
+        wait_ready(self.conn, self.vehicle, self.ready_timeout_s, show=self._line)
         self._fresh_position()
         try:
             self.client.verify(self.items)
@@ -492,13 +501,13 @@ class MissionRun:
             self._start_route()
             verdict = "mission re-uploaded"
         if not self.armed:
-            arm(self.conn, self.vehicle)
+            arm_when_ready(self.conn, self.vehicle, self.arm_timeout_s, show=self._line)
             self.armed = True
             verdict += ", armed"
         set_mode(self.conn, self.vehicle, "AUTO")
         text = f"{what}: {verdict}, AUTO"
         self.log.event("link_back" if what == "link back" else "recovered", "info", text)
-        self.show(text + "\n")
+        self._line(text)
 
     def _fresh_position(self, timeout_s: float = 2.0) -> None:
         """Wait (briefly) for the vehicle's position and attitude as they are now, to plan from there."""

@@ -223,3 +223,17 @@ def test_distance_field_is_the_oracles_distance(problem, connectivity, seed, cos
                 assert field.dist[c] == math.inf and field.dead[c] == 1
             else:
                 assert math.isclose(field.dist[c], expected, abs_tol=1e-9) and field.dead[c] == 0
+
+
+def test_a_route_back_through_the_start_may_turn_there():
+    # Found by the time-cost property test: the start cell is passed again on the way to the second goal.
+    # When the start was itself a state (which may only leave in the heading it paid for), the later pass
+    # through it, facing the same way, shared that state and could not turn: 12.026 against 10.022.
+    blocked = np.zeros((3, 6), dtype=bool)
+    model = PivotModel(0.5, 0.5, 30.0, 100.0, 0.0)
+    turn, first = _prices(model, 0.25)
+    goals = [(5, 0), (0, 0)]
+    expected = oracle_tour_cost(blocked, (5, 1), goals, 4, turn, 45.0, first)
+    turns = TurnCosts.travel_time(neighbourhood(4), model, 0.25)
+    result, reached = AmendedAStar(blocked, 4, turns).plan_tour((5, 1), goals, 45.0)
+    assert reached == 2 and math.isclose(result.cost, expected, rel_tol=1e-9)

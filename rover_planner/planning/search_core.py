@@ -230,7 +230,7 @@ def _expand(
         size -= 1
         if flags[s] & _CLOSED:
             continue
-        if collecting and rk[e] >= collect_key:
+        if collecting and rk[e] > collect_key:
             # Collecting arrival headings: every later arrival costs more than turning on the spot.
             status = _FOUND
             break
@@ -244,12 +244,7 @@ def _expand(
         gs = g[s]
         y = cell // row
         x = cell - y * row
-        # A start state has already paid for facing k (start_g): it leaves in k, or the turn to
-        # another heading would be priced as two changes where the rover makes one.
-        leaves_in_k = turning and (flags[s] & _NO_PARENT) == _NO_PARENT
         for d in range(n_moves):
-            if leaves_in_k and d != k:
-                continue
             cost = edge[k, d]
             if cost == np.inf:  # reversing onto the previous cell is never better than turning there
                 continue
@@ -274,8 +269,7 @@ def _expand(
                 # exact and cuts the states it expands.
                 base = nc << shift
                 for k2 in range(n_moves):
-                    # (A start state leaves in its own heading only, so it matches nothing else.)
-                    if k2 != nk and g[base + k2] + dom[k2, nk] <= ng and flags[base + k2] & _NO_PARENT != _NO_PARENT:
+                    if k2 != nk and g[base + k2] + dom[k2, nk] <= ng:
                         ng = np.inf
                         break
             if ng < old:
@@ -305,7 +299,7 @@ def _parent(s: int, flags: np.ndarray, shift: int, off: np.ndarray) -> int:
 
 @njit(cache=True)
 def _trace(found: int, flags: np.ndarray, shift: int, off: np.ndarray, row: int) -> tuple[np.ndarray, int]:
-    """Cells (x, y) from the start to state `found`, and the start state it began in."""
+    """Cells (x, y) from the first move out of the start to state `found`, and the state it began in."""
     n = 1
     s = found
     while flags[s] & _NO_PARENT != _NO_PARENT:
@@ -323,26 +317,57 @@ def _trace(found: int, flags: np.ndarray, shift: int, off: np.ndarray, row: int)
 
 
 @njit(cache=True)
-def _seed(s0: int, start_g: np.ndarray, ox: int, oy: int, h_kind: int, turn_h: bool, h_turn: np.ndarray,
-          learned: np.ndarray, g: np.ndarray, flags: np.ndarray, touched: np.ndarray, rk: np.ndarray,
-          rs: np.ndarray, rn: np.ndarray, heads: np.ndarray, queue: np.ndarray) -> int:
-    """Empty the open list and put the start states in it; returns how many were touched."""
+def _seed(start: int, start_g: np.ndarray, goal: int, row: int, shift: int, off: np.ndarray, dx: np.ndarray,
+          dy: np.ndarray, step: np.ndarray, blocked: np.ndarray, cell_cost: np.ndarray, h_kind: int, turn_h: bool,
+          h_turn: np.ndarray, learned: np.ndarray, g: np.ndarray, flags: np.ndarray, touched: np.ndarray,
+          rk: np.ndarray, rs: np.ndarray, rn: np.ndarray, heads: np.ndarray, queue: np.ndarray) -> int:
+    """Empty the open list and put in it the first move out of the start cell in every heading d it may
+    leave in, having paid start_g[d] to face d; returns how many states were touched.
+
+    The start itself is not a state: standing still, the rover turns straight to the heading it leaves
+    in, and that turn is priced by start_g alone (a state there would let the search price it as two
+    changes, which the travel-time cost makes cheaper than one); a route that comes back through the
+    start cell later is then searched like any other.
+    """
     heads[:] = -1
-    free, used = -1, 0
-    n = 0
-    for k in range(start_g.shape[0]):
-        if start_g[k] < np.inf:
-            s = s0 + k
-            h = _h(ox, oy, k, 0, 0, h_kind, turn_h, h_turn, 0.0)
-            if learned.shape[0] > 0 and learned[s] > h:
-                h = learned[s]
-            g[s] = start_g[k]
-            flags[s] = _NO_PARENT
-            touched[n] = s
+    free, used, n = -1, 0, 0
+    n_moves = off.shape[0]
+    turning = shift > 0
+    y, gy = start // row, goal // row
+    x, gx = start - y * row, goal - gy * row
+    for d in range(n_moves):
+        paid = start_g[d] if turning else start_g[0]
+        nc = start + off[d]
+        if paid == np.inf or blocked[nc]:
+            continue
+        if d & 1 and n_moves == 8 and (blocked[start + off[d - 1]] or blocked[start + off[(d + 1) & 7]]):
+            continue
+        ns = (nc << shift) + (d if turning else 0)
+        cost = paid + step[d] + (cell_cost[nc] if cell_cost.shape[0] > 0 else 0.0)
+        if cost >= g[ns]:
+            continue
+        if g[ns] == np.inf:
+            touched[n] = ns
             n += 1
-            free, used = _push(rk, rs, rn, heads, free, used, np.uint64(0), start_g[k] + h, s)
+        g[ns] = cost
+        flags[ns] = _NO_PARENT
+        h = _h(x + dx[d], y + dy[d], d if turning else 0, gx, gy, h_kind, turn_h, h_turn, 0.0)
+        if learned.shape[0] > 0 and learned[ns] > h:
+            h = learned[ns]
+        free, used = _push(rk, rs, rn, heads, free, used, np.uint64(0), cost + h, ns)
     queue[0], queue[1], queue[2], queue[3] = free, used, n, 0
     return n
+
+
+@njit(cache=True)
+def _reopen(s: int, flags: np.ndarray, g: np.ndarray, rk: np.ndarray, rs: np.ndarray, rn: np.ndarray,
+            heads: np.ndarray, queue: np.ndarray) -> None:
+    """Put the goal state found first back on the open list (at f = its g), to be expanded while the
+    search collects arrivals: a loop on through the goal may arrive in another heading for less than
+    turning there."""
+    flags[s] &= ~_CLOSED
+    free, used = _push(rk, rs, rn, heads, queue[0], queue[1], np.uint64(queue[3]), g[s], s)
+    queue[0], queue[1], queue[2] = free, used, queue[2] + 1
 
 
 @njit(cache=True)
@@ -649,13 +674,12 @@ class SearchWorkspace:
             self.learned[:] = 0.0  # learned distances are to one goal only
             self.learned_goal = tuple(goal)
         m, nh = self.moves, self.n_headings
-        s0 = self.cell_index(*start) * nh
         goal_cell = self.cell_index(*goal)
         edge, dom, h_turn = self._costs(turns)
         turn_h = bool(h_turn.any())
-        n_touched = _seed(s0, start_g, start[0] - goal[0], start[1] - goal[1], h_kind, turn_h, h_turn,
-                          self.learned, self.g, self.flags, self.touched, self.rk, self.rs, self.rn, self.heads,
-                          self.queue)
+        n_touched = _seed(self.cell_index(*start), start_g, goal_cell, self.row, self.shift, self.off, m.dx, m.dy,
+                          m.step, self.blocked, self.cell_cost, h_kind, turn_h, h_turn, self.learned, self.g,
+                          self.flags, self.touched, self.rk, self.rs, self.rn, self.heads, self.queue)
         expanded, found, collect_f = 0, -1, -1.0
         kind, blocked, dist = h_kind, self.blocked, _NO_FIELD
         heuristic, field_s = _H_NAMES[h_kind], 0.0
@@ -684,10 +708,15 @@ class SearchWorkspace:
                     found = hit
                     if collect_arrivals is not None and nh > 1:
                         # Go on: other arrival headings may still be worth more than a turn on the spot.
-                        collect_f = float(self.g[found]) + collect_arrivals
+                        # (No lower than the key it was found at: rounding may leave that an ulp above g.)
+                        found_f = float(self.queue[3:4].view(np.float64)[0])
+                        collect_f = max(float(self.g[found]) + collect_arrivals, found_f)
+                        if self.queue[1] >= self.rk.shape[0]:
+                            self._grow()
+                        _reopen(found, self.flags, self.g, self.rk, self.rs, self.rn, self.heads, self.queue)
                         continue
                 if status == _FOUND or (status == _EXHAUSTED and found >= 0):
-                    best = self._result(found, expanded, t0, goal_cell if collect_f >= 0.0 else -1)
+                    best = self._result(start, found, expanded, t0, goal_cell if collect_f >= 0.0 else -1)
                     return replace(best, heuristic=heuristic, field_s=field_s)
                 if status == _EXHAUSTED:
                     return None
@@ -725,18 +754,19 @@ class SearchWorkspace:
             self._cost_tables[key] = (turns, edge, dom, bound)
         return self._cost_tables[key][1:]
 
-    def _route(self, state: int, expanded: int, t0: float) -> SearchResult:
+    def _route(self, start: tuple[int, int], state: int, expanded: int, t0: float) -> SearchResult:
         cells, first = _trace(state, self.flags, self.shift, self.off, self.row)
         mask = self.n_headings - 1
+        cells = np.vstack([np.array([start], dtype=np.int64), cells])  # the trace ends at the first move
         return SearchResult(cells, float(self.g[state]), expanded, time.perf_counter() - t0, int(first & mask))
 
-    def _result(self, found: int, expanded: int, t0: float, goal_cell: int) -> SearchResult:
-        best = self._route(found, expanded, t0)
+    def _result(self, start: tuple[int, int], found: int, expanded: int, t0: float, goal_cell: int) -> SearchResult:
+        best = self._route(start, found, expanded, t0)
         if goal_cell < 0:
             return best
         arrivals = {}
         for k in range(self.n_headings):
             s = goal_cell * self.n_headings + k
             if self.flags[s] & _CLOSED:
-                arrivals[k] = self._route(s, expanded, t0)
+                arrivals[k] = self._route(start, s, expanded, t0)
         return replace(best, arrivals=arrivals)

@@ -37,6 +37,7 @@ Example:
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -118,44 +119,62 @@ class AmendedAStar:
         last reports its best arrival per heading (turning on the spot bounds how many are
         worth it), and the next leg starts from all of them: dynamic programming over legs.
         """
-        t0 = time.perf_counter()
-        start_g = self.turns.start_costs(self.moves, start_heading)
         turn = self.turns.change  # turning in place at a goal: the same stop, pivot and go
-        headings = np.arange(self.moves.connectivity)
-        legs: list[tuple[SearchResult, np.ndarray]] = []  # each leg, and which arrival realises each heading
-        here, expanded = start, 0
-        for i, goal in enumerate(goals):
-            if goal == here:  # a repeated goal: nothing to drive
-                continue
-            last = all(g == goal for g in goals[i:])
-            leg = self.workspace.run(
-                here, goal, turns=self.turns, start_g=start_g, h_kind=self.h_kind, limits=limits,
-                collect_arrivals=None if last else float(turn.max()),
-            )
-            if leg is None:
-                return None, i
-            expanded += leg.expanded
-            arrived = np.full(self.moves.connectivity, np.inf)
-            for k, route in leg.arrivals.items():
-                arrived[k] = route.cost
-            # Facing k at the goal costs the best arrival plus turning on the spot from it.
-            total = arrived[:, None] + turn
-            via = np.argmin(total, axis=0)
-            start_g = total[via, headings]
-            legs.append((leg, via))
-            here = goal
-        if not legs:
-            return SearchResult(np.array([start], dtype=np.int64), 0.0, 0, time.perf_counter() - t0), len(goals)
-        # Walk back from the last leg: each leg began in the heading the previous one realised.
-        final = legs[-1][0]
-        pieces = [final.cells]
-        heading = final.start_heading
-        for leg, via in reversed(legs[:-1]):
-            route = leg.arrivals[int(via[heading])]
-            pieces.append(route.cells[:-1])
-            heading = route.start_heading
-        cells = np.concatenate(pieces[::-1])
-        return SearchResult(cells, final.cost, expanded, time.perf_counter() - t0, heading), len(goals)
+
+        def leg(here: tuple[int, int], goal: tuple[int, int], start_g: np.ndarray,
+                collect: bool) -> SearchResult | None:
+            return self.workspace.run(here, goal, turns=self.turns, start_g=start_g, h_kind=self.h_kind, limits=limits,
+                                      collect_arrivals=float(turn.max()) if collect else None)
+
+        return tour_over_headings(leg, start, goals, self.turns.start_costs(self.moves, start_heading), turn)
+
+
+Leg = Callable[[tuple[int, int], tuple[int, int], np.ndarray, bool], SearchResult | None]
+
+
+def tour_over_headings(leg: Leg, start: tuple[int, int], goals: list[tuple[int, int]], start_g: np.ndarray,
+                       turn: np.ndarray) -> tuple[SearchResult | None, int]:
+    """The cheapest route visiting `goals` in order, by dynamic programming over the heading each leg
+    arrives in, and the index of the first unreachable goal (len(goals) when all are reached).
+
+    `leg(here, goal, start_g, collect)` searches one leg from `here`, already facing heading k for
+    start_g[k], reporting with `collect` its best arrival per heading (SearchResult.arrivals);
+    `turn[j, k]` is what turning on the spot at a goal from heading j to k costs (inf: it cannot).
+    """
+    t0 = time.perf_counter()
+    headings = np.arange(len(start_g))
+    legs: list[tuple[SearchResult, np.ndarray]] = []  # each leg, and which arrival realises each heading
+    here, expanded = start, 0
+    for i, goal in enumerate(goals):
+        if goal == here:  # a repeated goal: nothing to drive
+            continue
+        last = all(g == goal for g in goals[i:])
+        route = leg(here, goal, start_g, not last)
+        if route is None:
+            return None, i
+        expanded += route.expanded
+        arrived = np.full(len(start_g), np.inf)
+        for k, arrival in route.arrivals.items():
+            arrived[k] = arrival.cost
+        # Facing k at the goal costs the best arrival plus turning on the spot from it.
+        total = arrived[:, None] + turn
+        via = np.argmin(total, axis=0)
+        start_g = total[via, headings]
+        legs.append((route, via))
+        here = goal
+    if not legs:
+        return SearchResult(np.array([start], dtype=np.int64), 0.0, 0, time.perf_counter() - t0), len(goals)
+    # Walk back from the last leg: each leg began in the heading the previous one realised.
+    final = legs[-1][0]
+    pieces, primitives = [final.cells], [final.primitives]
+    heading = final.start_heading
+    for route, via in reversed(legs[:-1]):
+        arrival = route.arrivals[int(via[heading])]
+        pieces.append(arrival.cells[:-1])
+        primitives.append(arrival.primitives)
+        heading = arrival.start_heading
+    return SearchResult(np.concatenate(pieces[::-1]), final.cost, expanded, time.perf_counter() - t0, heading,
+                        primitives=np.concatenate(primitives[::-1])), len(goals)
 
 
 def amended_astar(

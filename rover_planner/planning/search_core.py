@@ -26,6 +26,7 @@ Example:
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -77,6 +78,8 @@ class SearchResult:
     start_heading: int = 0  # index of the heading the route left the start in
     # With collect_arrivals: the best route arriving in each heading k that can beat turning on the spot.
     arrivals: dict[int, SearchResult] = field(default_factory=dict)
+    # A car-lattice route (car_lattice.py): the motion primitives it drives, in order; empty for a grid route.
+    primitives: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
 
 @njit(cache=True, inline="always")
@@ -400,20 +403,28 @@ class SearchWorkspace:
                  cell_cost: np.ndarray | None = None) -> None:
         if n_headings not in (1, moves.connectivity):
             raise ValueError(f"n_headings must be 1 or {moves.connectivity}, not {n_headings}")
+        self.moves = moves
+        self._allocate(blocked, 1, n_headings, learn, cell_cost)
+        self.off = (moves.dy * self.row + moves.dx).astype(np.int64)
+        self._cost_tables: dict[int, tuple[TurnCosts | None, np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def _allocate(self, blocked: np.ndarray, pad: int, n_headings: int, learn: bool,
+                  cell_cost: np.ndarray | None) -> None:
+        """The grid padded with `pad` blocked cells on every side (as far as one move reaches, so that moves
+        need no bounds checks), per-cell costs, and the per-state buffers."""
         self.height, self.width = blocked.shape
-        self.row = self.width + 2
-        padded = np.ones((self.height + 2, self.row), dtype=np.uint8)
-        padded[1:-1, 1:-1] = blocked
+        self.pad = pad
+        self.row = self.width + 2 * pad
+        padded = np.ones((self.height + 2 * pad, self.row), dtype=np.uint8)
+        padded[pad:-pad, pad:-pad] = blocked
         self.blocked = padded.reshape(-1)
         self.cell_cost = np.zeros(0)
         if cell_cost is not None and cell_cost.any():
             costs = np.zeros(padded.shape)
-            costs[1:-1, 1:-1] = cell_cost
+            costs[pad:-pad, pad:-pad] = cell_cost
             self.cell_cost = costs.reshape(-1)
-        self.moves = moves
         self.shift = int(n_headings).bit_length() - 1
         self.n_headings = n_headings
-        self.off = (moves.dy * self.row + moves.dx).astype(np.int64)
         n_states = self.blocked.shape[0] * n_headings
         index = np.int32 if n_states < 2**31 else np.int64
         self.g = np.full(n_states, np.inf)
@@ -428,16 +439,15 @@ class SearchWorkspace:
         self.touched = np.empty(max(1024, n_states // 16), dtype=index)
         self.learned = np.zeros(n_states if learn else 0)
         self.learned_goal: tuple[int, int] | None = None
-        self._cost_tables: dict[int, tuple[TurnCosts | None, np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def cell_index(self, x: int, y: int) -> int:
         """Index of cell (x, y) in the padded grid."""
-        return (y + 1) * self.row + x + 1
+        return (y + self.pad) * self.row + x + self.pad
 
     def block(self, cells: np.ndarray) -> None:
         """Mark (N, 2) cells (x, y) blocked; the learned heuristic stays valid."""
         cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
-        self.blocked[(cells[:, 1] + 1) * self.row + cells[:, 0] + 1] = 1
+        self.blocked[(cells[:, 1] + self.pad) * self.row + cells[:, 0] + self.pad] = 1
 
     def _grow(self) -> None:
         self.rk, self.rs, self.rn = (np.concatenate([a, np.empty_like(a)]) for a in (self.rk, self.rs, self.rn))
@@ -462,6 +472,33 @@ class SearchWorkspace:
         each heading (for tours, where the next leg depends on it). Raises
         PlanningLimitError when `limits` are exceeded.
         """
+        edge, dom, h_turn = self._costs(turns)
+        turn_h = bool(h_turn.any())
+        m, goal_cell = self.moves, self.cell_index(*goal)
+
+        def expand(budget: int, collect_f: float, n_touched: int) -> tuple[int, int, int, int]:
+            return _expand(
+                self.blocked, self.cell_cost, self.row, self.shift, self.off, m.dx, m.dy, edge, dom, turn_h,
+                goal_cell, h_kind, h_turn, self.learned, self.g, self.flags, self.touched, n_touched, self.rk,
+                self.rs, self.rn, self.heads, self.queue, budget, collect_f,
+            )
+
+        return self._search(start, goal, start_g, h_kind, h_turn, expand, limits, collect_arrivals)
+
+    def _search(
+        self,
+        start: tuple[int, int],
+        goal: tuple[int, int],
+        start_g: np.ndarray,
+        h_kind: int,
+        h_turn: np.ndarray,
+        expand: Callable[[int, float, int], tuple[int, int, int, int]],
+        limits: SearchLimits,
+        collect_arrivals: float | None,
+    ) -> SearchResult | None:
+        """Seed the start states and run `expand(budget, collect_f, n_touched)` (a kernel over this
+        workspace's buffers, returning status, found state, expansions and states touched) in slices
+        until it finds the goal, runs dry or exceeds `limits`; grows the open list when it fills."""
         t0 = time.perf_counter()
         if tuple(start) == tuple(goal):
             # Already there: no move, so no rotation to pay either.
@@ -470,10 +507,9 @@ class SearchWorkspace:
         if learn and self.learned_goal != tuple(goal):
             self.learned[:] = 0.0  # learned distances are to one goal only
             self.learned_goal = tuple(goal)
-        m, nh = self.moves, self.n_headings
+        nh = self.n_headings
         s0 = self.cell_index(*start) * nh
         goal_cell = self.cell_index(*goal)
-        edge, dom, h_turn = self._costs(turns)
         turn_h = bool(h_turn.any())
         n_touched = _seed(s0, start_g, start[0] - goal[0], start[1] - goal[1], h_kind, turn_h, h_turn,
                           self.learned, self.g, self.flags, self.touched, self.rk, self.rs, self.rn, self.heads,
@@ -482,16 +518,12 @@ class SearchWorkspace:
         try:
             while True:
                 budget = min(_SLICE_EXPANSIONS, limits.max_expansions - expanded)
-                status, hit, n, n_touched = _expand(
-                    self.blocked, self.cell_cost, self.row, self.shift, self.off, m.dx, m.dy, edge, dom,
-                    turn_h, goal_cell, h_kind, h_turn, self.learned, self.g, self.flags, self.touched, n_touched,
-                    self.rk, self.rs, self.rn, self.heads, self.queue, budget, collect_f,
-                )
+                status, hit, n, n_touched = expand(budget, collect_f, n_touched)
                 expanded += n
                 if status == _FOUND and collect_f < 0.0:
                     found = hit
                     if collect_arrivals is not None and nh > 1:
-                        # Go on: other arrival headings may still be worth more than a turn on the spot.
+                        # Go on: arriving in another heading may make the next leg cheaper.
                         collect_f = float(self.g[found]) + collect_arrivals
                         continue
                 if status == _FOUND or (status == _EXHAUSTED and found >= 0):

@@ -93,3 +93,50 @@ def oracle_tour_cost(
                 best[key] = nc
                 heapq.heappush(heap, (nc, x + dx, y + dy, b, nd))
     return None
+
+
+def oracle_lattice_tour_cost(
+    blocked: np.ndarray,
+    start: tuple[int, int],
+    goals: list[tuple[int, int]],
+    primitives: tuple,
+    start_heading: float | None,
+    change_cost: float,
+    cell_cost: np.ndarray | None = None,
+) -> float | None:
+    """Least cost of a car route over `goals` in order, by Dijkstra over (cell, heading, goals done): every
+    primitive from every state whose `clear` cells are all on the map and free, costing its length,
+    `change_cost` per 45 degrees it turns, and `cell_cost` of its swept cells; starting in the heading nearest
+    `start_heading` (any without one), never turning on the spot."""
+    h, w = blocked.shape
+
+    def done_after(x: int, y: int, done: int) -> int:
+        while done < len(goals) and goals[done] == (x, y):
+            done += 1
+        return done
+
+    first = range(8) if start_heading is None else [min(range(8), key=lambda k: (_turn(45.0 * k, start_heading), k))]
+    d0 = done_after(*start, 0)
+    best = {(start[0], start[1], k, d0): 0.0 for k in first}
+    heap = [(0.0, start[0], start[1], k, d0) for k in first]
+    while heap:
+        c, x, y, k, done = heapq.heappop(heap)
+        if c > best.get((x, y, k, done), math.inf):
+            continue
+        if done == len(goals):
+            return c
+        for p in primitives:
+            if p.start != k:
+                continue
+            cells = [(x + int(dx), y + int(dy)) for dx, dy in p.clear]
+            if not all(0 <= cx < w and 0 <= cy < h and not blocked[cy, cx] for cx, cy in cells):
+                continue
+            nc = c + p.length + change_cost * abs(p.turn)
+            if cell_cost is not None:
+                nc += sum(cell_cost[y + int(dy), x + int(dx)] for dx, dy in p.swept)
+            nx, ny = x + p.dx, y + p.dy
+            key = (nx, ny, p.end, done_after(nx, ny, done))
+            if nc < best.get(key, math.inf) - 1e-12:
+                best[key] = nc
+                heapq.heappush(heap, (nc, *key))
+    return None

@@ -49,6 +49,8 @@ CASES = [
     (_with(planner="{cost: fastest}"), "planner.cost", "one of"),
     (_with(planner="{margin_cost: -2}"), "planner.margin_cost", "must be >= 0"),
     (_with(vehicle="{tracking_m: -0.1}"), "vehicle.tracking_m", "must be >= 0"),
+    (_with(vehicle="{steering: tank}"), "vehicle.steering", "must be one of skid, ackermann"),
+    (_with(vehicle="{steering: ackermann, turn_radius_m: 0}"), "vehicle.turn_radius_m", "must be > 0"),
     (_with(planner="{heuristic: manhattan, connectivity: 8}"), "planner.heuristic", "over-estimates"),
     (_with(planner="{max_expansions: 5e7}"), "planner.max_expansions", "write 50000000"),
     (_with(map="{size: [true, 10], resolution: 1}"), "map.size", "[width, height]"),
@@ -109,6 +111,18 @@ def test_cli_enclosed_goal_exit_3(tmp_path: Path) -> None:
     r = _cli("plan", str(path))
     assert r.returncode == 3, r.stderr
     assert "goal (7,6) is enclosed" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_cli_car_with_no_room_to_turn_exit_3(tmp_path: Path) -> None:
+    path = tmp_path / "m.yaml"
+    # A lane one cell wide, the car facing away from the goal behind it: open, but too tight to turn round in.
+    path.write_text(_with(map="{size: [10, 3], resolution: 1.0, obstacles: [{rect: [[0, 0], [9, 0]]}, "
+                              "{rect: [[0, 2], [9, 2]]}]}", start="[5, 1]", goal="[2, 1]", start_heading="90",
+                          vehicle="{steering: ackermann, turn_radius_m: 0.9}"))
+    r = _cli("plan", str(path))
+    assert r.returncode == 3, r.stderr
+    assert "no route a car turning no tighter than 0.9 m (vehicle.turn_radius_m) can drive from (5,1) to goal " \
+           "(2,1)" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_cli_planning_limit_exit_3(tmp_path: Path) -> None:

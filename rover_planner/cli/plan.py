@@ -31,6 +31,7 @@ def plan_json(mission: Mission, plan: Plan) -> dict:
         "source": mission.source,
         "algorithm": plan.algorithm,
         "connectivity": plan.connectivity,
+        "car_turn_radius_m": plan.car_turn_radius_m,
         "cost_model": plan.cost,
         "turn_cost_m": plan.turn_cost_m,
         "resolution_m": mission.grid.resolution,
@@ -57,8 +58,11 @@ def _summary(mission: Mission, plan: Plan, auto: bool) -> str:
     g, m = mission.grid, plan.metrics
     lines = [
         f"mission {mission.name} ({mission.source}): {g.width}x{g.height} cells of {g.resolution} m",
-        f"{plan.algorithm}, {plan.connectivity}-connected, "
-        + (f"cost: travel time (a 90-degree pivot loses what {plan.turn_cost_m:.2f} m of driving takes)"
+        (f"{plan.algorithm} over the car lattice (8 headings, arcs of at least {plan.car_turn_radius_m:g} m), "
+         if plan.car_turn_radius_m is not None else f"{plan.algorithm}, {plan.connectivity}-connected, ")
+        + ("cost: travel time (no pivots: the arcs are driven at cruise speed)"
+           if plan.cost == "time" and plan.car_turn_radius_m is not None else
+           f"cost: travel time (a 90-degree pivot loses what {plan.turn_cost_m:.2f} m of driving takes)"
            if plan.cost == "time" else
            f"turn cost {plan.turn_cost_m:.2f} m" + (" (auto, from the vehicle's pivot time)" if auto else "")),
         f"route: {m.length_m:.2f} m, {m.turns} turn{'' if m.turns == 1 else 's'} ({m.heading_change_deg:.0f} deg), "
@@ -72,6 +76,9 @@ def _summary(mission: Mission, plan: Plan, auto: bool) -> str:
                      "them clear (WP_RADIUS, cut corners)")
     if plan.drive.faults:
         lines.append(f"warning: {plan.drive.warning()}")
+    if mission.vehicle.steering == "ackermann" and plan.car_turn_radius_m is None:
+        lines.append(f"warning: vehicle.steering is ackermann, but {plan.algorithm} plans pivot turns the vehicle "
+                     "cannot make (amended plans for a car)")
     lines.append("   #  cell          lat            lon              eta s")
     lines += [f"{i:4d}  {f'({w.x},{w.y})':12s}  {w.lat:.8f}  {w.lon:.8f}  {w.eta_s:7.1f}"
               for i, w in enumerate(plan.waypoints)]
@@ -80,11 +87,12 @@ def _summary(mission: Mission, plan: Plan, auto: bool) -> str:
 
 def prepare_core() -> None:
     """Load (or, the first time, compile) the search core before anything is timed."""
+    from rover_planner.planning.car_lattice import lattice_is_compiled
     from rover_planner.planning.driven_route import mending_is_compiled
     from rover_planner.planning.planner import warm_up
     from rover_planner.planning.search_core import core_is_compiled
 
-    if not (core_is_compiled() and mending_is_compiled()):
+    if not (core_is_compiled() and mending_is_compiled() and lattice_is_compiled()):
         print("rover-planner: compiling the planner core (first run only, a few seconds)...", file=sys.stderr,
               flush=True)
     warm_up()

@@ -50,6 +50,7 @@ class Plan:
     expanded: int
     plan_ms: float
     drive: DrivableMarks  # how the waypoints were chosen for the vehicle, and what faults are left
+    car_turn_radius_m: float | None = None  # planned over the car lattice with this turn radius; None: grid cells
 
     @property
     def predicted_travel_s(self) -> float:
@@ -85,9 +86,9 @@ def plan_mission(
     geo = cells_to_geo(mission.origin, points, mission.grid.resolution)
     waypoints = [Waypoint(int(x), int(y), p.lat, p.lon, float(t))
                  for (x, y), p, t in zip(points.tolist(), geo, route.arrivals_s, strict=True)]
+    car = mission.vehicle.turn_radius_m if route.primitives is not None else None
     return Plan(settings.algorithm, settings.connectivity, route.turn_cost_m, route.cost, cells, metrics, waypoints,
-                route.expanded,
-                (time.perf_counter() - t0) * 1000.0, route.drive)
+                route.expanded, (time.perf_counter() - t0) * 1000.0, route.drive, car)
 
 
 def home_point(mission: Mission) -> GeoPoint:

@@ -28,7 +28,7 @@ from rover_planner.common.errors import MissionError
 from rover_planner.mission.geo import GeoPoint
 from rover_planner.mission.map_files import load_movingai, load_ros_map, parse_ascii
 from rover_planner.planning.grid import MAX_CELLS, GridMap
-from rover_planner.planning.settings import ALGORITHMS, PlannerSettings, VehicleSettings
+from rover_planner.planning.settings import ALGORITHMS, STEERINGS, PlannerSettings, VehicleSettings
 from rover_planner.planning.shapes import circle_mask, polygon_mask, rect_mask, segment_mask
 from rover_planner.planning.turn_cost import COSTS
 
@@ -303,7 +303,7 @@ def parse_mission(text: str, source: str, base: Path | None = None) -> Mission:
     if planner.heuristic == "manhattan" and planner.connectivity == 8:
         raise p.fail("heuristic", "over-estimates on 8-connected grids; use octile or auto")
     v = r.sub("vehicle", {"radius_m", "speed_m_s", "accel_m_s2", "pivot_rate_deg_s", "pivot_angle_deg",
-                          "pivot_delay_s", "wp_radius_m", "tracking_m"})
+                          "pivot_delay_s", "wp_radius_m", "tracking_m", "steering", "turn_radius_m"})
     vehicle = VehicleSettings(
         radius_m=v.number("radius_m", 0.0, lo=0.0),
         speed_m_s=v.number("speed_m_s", 2.0, positive=True),
@@ -313,6 +313,8 @@ def parse_mission(text: str, source: str, base: Path | None = None) -> Mission:
         pivot_delay_s=v.number("pivot_delay_s", 0.0, lo=0.0),
         wp_radius_m=v.number("wp_radius_m", positive=True) if v.has("wp_radius_m") else None,
         tracking_m=v.number("tracking_m", 0.3, lo=0.0),
+        steering=v.text("steering", "skid", choices=STEERINGS),
+        turn_radius_m=v.number("turn_radius_m", 0.9, positive=True),
     )
     name = r.text("name", Path(source).stem)
     if r.has("description"):

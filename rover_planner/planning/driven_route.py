@@ -63,9 +63,11 @@ class DriveModel:
     @classmethod
     def of(cls, vehicle: VehicleSettings, resolution: float) -> DriveModel:
         """The mission's vehicle. WP_RADIUS defaults to half a cell, as the bundled simulator's does; the
-        rejoin distance is the simulator's line-tracking lookahead (2 WP_RADIUS, or 0.5 s at WP_SPEED)."""
+        rejoin distance is the simulator's line-tracking lookahead (2 WP_RADIUS, or 0.5 s at WP_SPEED). An
+        Ackermann vehicle cannot pivot: it drives through every corner (pivot angle 180)."""
         wp_radius = vehicle.acceptance_radius_m(resolution)
-        return cls(vehicle.radius_m, wp_radius, vehicle.pivot_angle_deg, max(2 * wp_radius, 0.5 * vehicle.speed_m_s))
+        pivot = 180.0 if vehicle.steering == "ackermann" else vehicle.pivot_angle_deg
+        return cls(vehicle.radius_m, wp_radius, pivot, max(2 * wp_radius, 0.5 * vehicle.speed_m_s))
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,14 @@ import numpy as np
 from rover_planner.common.errors import NoRouteError, PlanningLimitError
 from rover_planner.planning.amended_astar import AmendedAStar
 from rover_planner.planning.astar import AStar
+from rover_planner.planning.car_lattice import (
+    CarLattice,
+    Primitive,
+    car_primitives,
+    lattice_metrics,
+    primitive_ends,
+    route_marks,
+)
 from rover_planner.planning.driven_route import DrivableMarks, DriveModel, drivable_marks
 from rover_planner.planning.grid import GridMap, inflate, margin_cost
 from rover_planner.planning.moves import neighbourhood
@@ -29,7 +37,7 @@ from rover_planner.planning.route import RouteMetrics, move_bearings, route_metr
 from rover_planner.planning.search_core import SearchLimits, free_region_size
 from rover_planner.planning.settings import PlannerSettings, VehicleSettings
 from rover_planner.planning.travel_time import predict_arrivals
-from rover_planner.planning.turn_cost import PivotModel, TurnCosts, auto_turn_cost_m
+from rover_planner.planning.turn_cost import CORNER_TIE_S, PivotModel, TurnCosts, auto_turn_cost_m
 
 
 @dataclass(frozen=True)
@@ -45,6 +53,7 @@ class RoutePlan:
     drive: DrivableMarks
     cost: str = "time"
     arrivals_s: np.ndarray = field(default_factory=lambda: np.zeros(0))  # predicted, per waypoint (travel_time.py)
+    primitives: np.ndarray | None = None  # a car route's moves (car_lattice.py, `car_primitives`); None: grid cells
 
     @property
     def marks(self) -> np.ndarray:
@@ -63,6 +72,7 @@ def warm_up() -> None:
         AStar(free, connectivity).plan((0, 0), (2, 2))
         AmendedAStar(free, connectivity, 1.0).plan_tour((0, 0), [(2, 2), (0, 2)])
         AmendedAStar(free, connectivity, 1.0, replanning=True).plan((0, 0), (2, 2))
+    CarLattice(free, 1.0, 0.0).plan_tour((0, 0), [(2, 2), (0, 2)])
     free_region_size(free, (0, 0), False)
     # The waypoint mending's kernels too (a jog shorter than WP_RADIUS, a cut corner): compiled at the
     # first replan that needs them, they would cost seconds while the rover drives on.
@@ -78,9 +88,25 @@ def resolve_turn_cost_m(settings: PlannerSettings, vehicle: VehicleSettings) -> 
 
 
 def pivot_model(vehicle: VehicleSettings) -> PivotModel:
-    """How the vehicle turns at a waypoint, for the travel-time cost."""
-    return PivotModel(vehicle.speed_m_s, vehicle.accel_m_s2, vehicle.pivot_rate_deg_s, vehicle.pivot_angle_deg,
-                      vehicle.pivot_delay_s)
+    """How the vehicle turns at a waypoint, for the travel-time cost: an Ackermann vehicle never pivots
+    (pivot angle 0), whatever WP_PIVOT_ANGLE says."""
+    angle = 0.0 if vehicle.steering == "ackermann" else vehicle.pivot_angle_deg
+    return PivotModel(vehicle.speed_m_s, vehicle.accel_m_s2, vehicle.pivot_rate_deg_s, angle, vehicle.pivot_delay_s)
+
+
+def plans_for_a_car(settings: PlannerSettings, vehicle: VehicleSettings) -> bool:
+    """Whether the route is searched over the car lattice: an Ackermann vehicle with `amended`. `astar` and
+    `paper` plan grid routes with pivot turns whatever the vehicle (the baselines a car route compares with)."""
+    return vehicle.steering == "ackermann" and settings.algorithm == "amended"
+
+
+def car_change_cost(settings: PlannerSettings, vehicle: VehicleSettings, resolution: float) -> float:
+    """What a 45-degree heading change costs on the car lattice, in cells: with the time cost next to nothing
+    (a car drives its arcs at cruise speed: CORNER_TIE_S only prefers fewer of them), with the paper's cost
+    half of `turn_cost_m`, its price of 90 degrees."""
+    if settings.cost == "time":
+        return CORNER_TIE_S * vehicle.speed_m_s / resolution
+    return resolve_turn_cost_m(settings, vehicle) / resolution / 2.0
 
 
 def turn_costs(settings: PlannerSettings, vehicle: VehicleSettings, resolution: float) -> TurnCosts:
@@ -122,8 +148,13 @@ def _place(cell: tuple[int, int]) -> str:
 
 
 def _unreachable_reason(blocked: np.ndarray, start: tuple[int, int], goal: tuple[int, int], diagonal: bool) -> str:
+    """Which of the two is enclosed; '' when one free region holds both (a car may still find no way through)."""
     at_goal = free_region_size(blocked, goal, diagonal)
     at_start = free_region_size(blocked, start, diagonal)
+    without_goal = blocked.copy()
+    without_goal[goal[1], goal[0]] = True
+    if at_goal == at_start and free_region_size(without_goal, start, diagonal) < at_start:
+        return ""
     if at_goal <= at_start:
         return f"goal {_place(goal)} is enclosed: its free region of {at_goal} cells does not reach {_place(start)}"
     return f"{_place(start)} is enclosed: its free region of {at_start} cells does not reach goal {_place(goal)}"
@@ -146,9 +177,10 @@ def plan_route(
     where the vehicle, following them, would cut a corner or skip a short leg into an obstacle
     (driven_route.py). `start_m` is where in its cell the rover stands (default: the centre).
 
-    `amended` optimises the whole tour at once (the heading at each goal couples the legs);
+    `amended` optimises the whole tour at once (the heading at each goal couples the legs), for an
+    Ackermann vehicle (`vehicle.steering`) over the car lattice (car_lattice.py), its waypoints on the arcs;
     `astar` legs are independent; `paper` carries the heading from leg to leg, as a robot
-    running it goal after goal would.
+    running it goal after goal would. Both plan pivot turns whatever the vehicle.
     """
     turn_cost_m = resolve_turn_cost_m(settings, vehicle)
     turn_cells = turn_cost_m / grid.resolution
@@ -161,8 +193,10 @@ def plan_route(
     limits = SearchLimits(settings.max_planning_time_s, settings.max_expansions)
     model = DriveModel.of(vehicle, grid.resolution)
     margin = planning_margin(grid, settings, vehicle)
-    route, expanded = _search(blocked, margin, grid, start, goals, start_heading, settings, turns, turn_cells, limits)
-    drive = _drivable(route, goals, grid, model, start_m)
+    table = car_primitives(vehicle.turn_radius_m / grid.resolution) if plans_for_a_car(settings, vehicle) else ()
+    route, prims, expanded = _search(blocked, margin, grid, start, goals, start_heading, settings, vehicle, turns,
+                                     turn_cells, limits)
+    drive = _drivable(route, prims, table, goals, grid, model, start_m)
     # A leg no choice of the route's waypoints drives clear (a one-cell jog beside a pillar, too short
     # to be driven, too tight to be cut): search again with that stretch of route closed, and keep
     # the new route if the vehicle drives it with fewer faults.
@@ -176,23 +210,28 @@ def plan_route(
                 if (x, y) not in keep:
                     closed[y, x] = True
         try:
-            other, more = _search(closed, margin, grid, start, goals, start_heading, settings, turns, turn_cells,
-                                  limits)
+            other, other_prims, more = _search(closed, margin, grid, start, goals, start_heading, settings, vehicle,
+                                               turns, turn_cells, limits)
         except NoRouteError:
             break
         expanded += more
-        other_drive = _drivable(other, goals, grid, model, start_m)
+        other_drive = _drivable(other, other_prims, table, goals, grid, model, start_m)
         if (other_drive.faults, other_drive.intrusion_m) >= (drive.faults, drive.intrusion_m):
             break
-        route, drive, blocked = other, other_drive, closed
-    # Every algorithm's route is measured by the mission's cost, so that their figures compare.
-    model = pivot_model(vehicle) if settings.cost == "time" else None
-    metrics = route_metrics(route, grid.resolution, turn_cost_m, start_heading, model)
+        route, prims, drive, blocked = other, other_prims, other_drive, closed
+    # Every algorithm's route is measured by the mission's cost, so that their figures compare; a car
+    # route by the arcs it drives, not by the staircase of its cells.
+    if prims is not None:
+        metrics = lattice_metrics(prims, table, grid.resolution,
+                                  car_change_cost(settings, vehicle, grid.resolution) * grid.resolution)
+    else:
+        model = pivot_model(vehicle) if settings.cost == "time" else None
+        metrics = route_metrics(route, grid.resolution, turn_cost_m, start_heading, model)
     points = (route[drive.marks] + 0.5) * grid.resolution
     if start_m is not None:
         points[0] = start_m
     arrivals = predict_arrivals(points, start_heading, pivot_model(vehicle))
-    return RoutePlan(route, metrics, expanded, turn_cost_m, drive, settings.cost, arrivals)
+    return RoutePlan(route, metrics, expanded, turn_cost_m, drive, settings.cost, arrivals, prims)
 
 
 def _search(
@@ -203,22 +242,34 @@ def _search(
     goals: list[tuple[int, int]],
     start_heading: float | None,
     settings: PlannerSettings,
+    vehicle: VehicleSettings,
     turns: TurnCosts,
     turn_cells: float,
     limits: SearchLimits,
-) -> tuple[np.ndarray, int]:
-    """The route's cells over `blocked` by the mission's algorithm, and the expansions it took; `margin`
-    is each cell's extra cost; `turns` prices heading changes for amended, `turn_cells` per 90 degrees
-    for the paper's literal method (which knows no margin)."""
-    diagonal = settings.connectivity == 8
+) -> tuple[np.ndarray, np.ndarray | None, int]:
+    """The route's cells over `blocked` by the mission's algorithm, its car-lattice primitives (None for a
+    grid route), and the expansions it took; `margin` is each cell's extra cost; `turns` prices heading
+    changes for amended, `turn_cells` per 90 degrees for the paper's literal method (which knows no margin)."""
+    car = plans_for_a_car(settings, vehicle)
+    diagonal = settings.connectivity == 8 or car
     try:
+        if car:
+            lattice = CarLattice(blocked, vehicle.turn_radius_m / grid.resolution,
+                                 car_change_cost(settings, vehicle, grid.resolution), cell_cost=margin)
+            tour, reached = lattice.plan_tour(start, goals, start_heading, limits)
+            if tour is None:
+                here, goal = _legs(start, goals)[reached]
+                raise NoRouteError(_unreachable_reason(blocked, here, goal, diagonal) or
+                                   f"no route a car turning no tighter than {vehicle.turn_radius_m:g} m "
+                                   f"(vehicle.turn_radius_m) can drive from {_place(here)} to goal {_place(goal)}")
+            return tour.cells, tour.primitives, tour.expanded
         if settings.algorithm == "amended":
             planner = AmendedAStar(blocked, settings.connectivity, turns, settings.heuristic, cell_cost=margin)
             tour, reached = planner.plan_tour(start, goals, start_heading, limits)
             if tour is None:
                 here, goal = _legs(start, goals)[reached]
                 raise NoRouteError(_unreachable_reason(blocked, here, goal, diagonal))
-            return tour.cells, tour.expanded
+            return tour.cells, None, tour.expanded
         pieces = [np.array([start], dtype=np.int64)]
         heading, expanded = start_heading, 0
         astar = None
@@ -235,22 +286,29 @@ def _search(
             pieces.append(leg.cells[1:])
             if len(leg.cells) > 1:
                 heading = float(move_bearings(leg.cells[-2:])[0])
-        return np.concatenate(pieces), expanded
+        return np.concatenate(pieces), None, expanded
     except MemoryError:
-        raise PlanningLimitError(
-            f"not enough memory to search a {grid.width}x{grid.height} map "
+        states = "over the car lattice" if car else \
             f"({'with headings, ' if settings.algorithm == 'amended' else ''}{settings.connectivity}-connected)"
-        ) from None
+        raise PlanningLimitError(f"not enough memory to search a {grid.width}x{grid.height} map {states}") from None
 
 
-def _drivable(route: np.ndarray, goals: list[tuple[int, int]], grid: GridMap, model: DriveModel,
-              start_m: tuple[float, float] | None) -> DrivableMarks:
-    """The waypoints of `route` the vehicle drives clear; goals are waypoints even when the route runs
-    straight through them."""
+def _drivable(route: np.ndarray, prims: np.ndarray | None, table: tuple[Primitive, ...], goals: list[tuple[int, int]],
+              grid: GridMap, model: DriveModel, start_m: tuple[float, float] | None) -> DrivableMarks:
+    """The waypoints of `route` the vehicle drives clear, starting from its turning points: for a car route
+    (`prims` over `table`) the ends of the primitives that begin or end a heading change, so that the
+    straight legs between them follow the arcs. Goals are waypoints even when the route runs straight
+    through them (a car route's where a primitive ends on them: its arcs may cross a goal on the way)."""
+    if prims is None:
+        corners, ends = turning_point_indices(route), range(len(route))
+    else:
+        corners = np.union1d([0, len(route) - 1], route_marks(prims, table))
+        ends = np.concatenate([[0], primitive_ends(prims, table)]).tolist()
+    cells = route.tolist()
     goal_at, i = [], 0
-    for n, cell in enumerate(map(tuple, route.tolist())):
-        while i < len(goals) and cell == goals[i]:
+    for n in ends:
+        while i < len(goals) and tuple(cells[n]) == goals[i]:
             goal_at.append(n)
             i += 1
-    return drivable_marks(route, np.union1d(turning_point_indices(route), goal_at), np.array(goal_at),
-                          grid.blocked, grid.resolution, model, start_m)
+    return drivable_marks(route, np.union1d(corners, goal_at), np.array(goal_at), grid.blocked, grid.resolution,
+                          model, start_m)

@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 ALGORITHMS = ("amended", "astar", "paper")
+STEERINGS = ("skid", "ackermann")
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,11 @@ class VehicleSettings:
         tracking_m (float, 0.3): how far the vehicle may stray from the line it is told to follow;
             routes keep this much more clearance than `radius_m` where the map leaves room (ArduPilot
             Rover, skid or Ackermann, strayed up to about 0.3 m from the warehouse's legs at 1.5 m/s).
+        steering (str, "skid"): `skid` pivots on the spot (the pivot parameters apply); `ackermann` steers
+            like a car and cannot: `amended` then plans over the car lattice (car_lattice.py), arcs of at
+            least `turn_radius_m` and no turning on the spot. run and serve read it from the vehicle's
+            SERVOn_FUNCTIONs.
+        turn_radius_m (float, 0.9): the tightest circle an Ackermann vehicle drives (TURN_RADIUS).
     """
 
     radius_m: float = 0.0
@@ -77,6 +83,8 @@ class VehicleSettings:
     pivot_delay_s: float = 0.0
     wp_radius_m: float | None = None
     tracking_m: float = 0.3
+    steering: str = "skid"
+    turn_radius_m: float = 0.9
 
     def acceptance_radius_m(self, resolution: float) -> float:
         """WP_RADIUS: `wp_radius_m`, or half a cell of `resolution` (the bundled simulator's default too)."""

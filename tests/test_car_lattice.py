@@ -1,0 +1,169 @@
+"""The car lattice: its primitives, exactness against a brute-force Dijkstra over (cell, heading), and the
+warehouse planned for a car."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from conftest import MISSIONS
+from dijkstra_oracle import oracle_lattice_tour_cost
+from hypothesis import given
+from hypothesis import strategies as st
+
+from rover_planner.mission.schema import load_mission
+from rover_planner.planning.car_lattice import (
+    CarLattice,
+    Primitive,
+    car_primitives,
+    heading_index,
+    primitive_ends,
+    route_marks,
+)
+from rover_planner.planning.moves import angle_between, compass_of_move
+from rover_planner.planning.planner import plan_route, planning_grid
+
+RADII = [0.5, 1.0, 2.0, 3.6, 5.0]
+
+
+@pytest.mark.parametrize("radius", RADII)
+def test_primitives_are_drivable_and_symmetric(radius):
+    table = car_primitives(radius)
+    assert len(table) == 40
+    for i, p in enumerate(table):
+        assert p.start == i // 5 and (p.end - p.start) % 8 == p.turn % 8
+        # No shorter than the way it goes (the Euclidean heuristic's admissibility), arcs no tighter than asked.
+        assert p.length >= math.hypot(p.dx, p.dy) - 1e-12
+        assert p.turn == 0 or p.radius >= radius - 1e-9
+        cells = np.vstack([[0, 0], p.swept])
+        assert np.abs(np.diff(cells, axis=0)).max() == 1 and tuple(cells[-1]) == (p.dx, p.dy)
+        assert len({*map(tuple, cells.tolist())}) == len(cells)
+        assert {*map(tuple, p.swept.tolist())} <= {*map(tuple, p.clear.tolist())}
+    # Turned by 90 degrees, heading k's primitives are heading k + 2's, exactly.
+    for a, b in zip(table, table[10:] + table[:10], strict=True):
+        assert (b.dx, b.dy) == (a.dy, -a.dx) and b.turn == a.turn and b.length == a.length
+        assert b.swept.tolist() == [[y, -x] for x, y in a.swept.tolist()]
+
+
+@st.composite
+def car_problems(draw: st.DrawFn) -> tuple[np.ndarray, tuple[int, int], list[tuple[int, int]]]:
+    w = draw(st.integers(2, 11))
+    h = draw(st.integers(2, 11))
+    density = draw(st.sampled_from([0.0, 0.1, 0.2, 0.35]))
+    blocked = np.random.default_rng(draw(st.integers(0, 2**31 - 1))).random((h, w)) < density
+    cells = st.tuples(st.integers(0, w - 1), st.integers(0, h - 1))
+    start = draw(cells)
+    goals = draw(st.lists(cells, min_size=1, max_size=3))
+    for x, y in [start, *goals]:
+        blocked[y, x] = False
+    return blocked, start, goals
+
+
+def assert_drivable(blocked: np.ndarray, table: tuple[Primitive, ...], result, start, goals, start_heading) -> float:
+    """The route is primitives chained heading to heading, from the start heading, every cell they need free,
+    its dense cells their swept cells, visiting the goals in order at primitive ends; returns its cost."""
+    h, w = blocked.shape
+    prims = [table[p] for p in result.primitives.tolist()]
+    if start_heading is not None and prims:
+        assert prims[0].start == heading_index(start_heading)  # no turning on the spot at the start
+    here = np.array(start)
+    cells = [here]
+    ends = [tuple(start)]
+    for a, b in itertools.pairwise(prims):
+        assert b.start == a.end  # no turning on the spot anywhere
+    for p in prims:
+        for x, y in (here + p.clear).tolist():
+            assert 0 <= x < w and 0 <= y < h and not blocked[y, x], "a primitive crosses a blocked cell"
+        cells += list(here + p.swept)
+        here = here + np.array([p.dx, p.dy])
+        ends.append(tuple(here.tolist()))
+    assert np.array_equal(np.array(cells), result.cells)
+    assert np.array_equal(primitive_ends(result.primitives, table), np.arange(len(cells))[
+        np.cumsum([0] + [len(p.swept) for p in prims])[1:]])
+    i = 0
+    for end in ends:
+        while i < len(goals) and end == goals[i]:
+            i += 1
+    assert i == len(goals), "the goals are reached in order, each where a primitive ends"
+    return sum(p.length for p in prims)
+
+
+@given(car_problems(), st.sampled_from(RADII[:4]), st.sampled_from([0.0, 0.004, 1.5]),
+       st.one_of(st.none(), st.sampled_from([0.0, 90.0, 200.0, 22.5, 315.0])), st.booleans(), st.integers(0, 2**31 - 1))
+def test_car_lattice_matches_oracle(problem, radius, change_cost, start_heading, costly, seed):
+    blocked, start, goals = problem
+    cell_cost = np.random.default_rng(seed).choice([0.0, 0.5, 3.0], size=blocked.shape) if costly else None
+    table = car_primitives(radius)
+    expected = oracle_lattice_tour_cost(blocked, start, goals, table, start_heading, change_cost, cell_cost)
+    car = CarLattice(blocked, radius, change_cost, cell_cost=cell_cost)
+    bounded, _ = car.plan_tour(start, goals, start_heading)  # arrivals up to a loop dearer than the best
+    result, reached = car.plan_tour(start, goals, start_heading, arrival_bound=math.inf)  # exact
+    if expected is None:
+        assert result is None and reached < len(goals)
+        return
+    assert result is not None and reached == len(goals)
+    assert math.isclose(result.cost, expected, rel_tol=1e-9, abs_tol=1e-9)
+    assert bounded is not None and bounded.cost >= expected - 1e-9
+    assert_drivable(blocked, table, bounded, start, goals, start_heading)
+    length = assert_drivable(blocked, table, result, start, goals, start_heading)
+    turns = sum(abs(table[p].turn) for p in result.primitives.tolist())
+    margin = 0.0 if cell_cost is None else float(sum(cell_cost[y, x] for x, y in result.cells[1:].tolist()))
+    assert math.isclose(result.cost, length + change_cost * turns + margin, rel_tol=1e-9, abs_tol=1e-9)
+    if len(goals) == 1:
+        single = car.plan(start, goals[0], start_heading)
+        assert single is not None and math.isclose(single.cost, expected, rel_tol=1e-9, abs_tol=1e-9)
+
+
+def _warehouse_car():
+    mission = load_mission(MISSIONS / "warehouse.yaml")
+    return mission, replace(mission.vehicle, steering="ackermann", turn_radius_m=0.9)
+
+
+def test_warehouse_car_route_is_arcs_and_its_waypoints_turn_45_degrees_at_most():
+    mission, car = _warehouse_car()
+    plan = plan_route(mission.grid, mission.start, mission.goals, mission.start_heading, mission.planner, car)
+    table = car_primitives(car.turn_radius_m / mission.grid.resolution)
+    blocked = planning_grid(mission.grid, car.radius_m)
+    assert plan.primitives is not None
+    length = assert_drivable(blocked, table, plan, mission.start, mission.goals, mission.start_heading)
+    # Every heading change is an arc of at least TURN_RADIUS, 45 degrees, or 90 (the turn round in an aisle).
+    assert all(table[p].turn == 0 or table[p].radius * 0.25 >= 0.9 - 1e-9 for p in plan.primitives.tolist())
+    assert math.isclose(plan.metrics.length_m, length * 0.25)
+    # Where the planner puts the waypoints (before mending): straight legs that turn at most 45 degrees off
+    # the one before inside a primitive, or where a turn meets a straight piece; where two arcs meet, their
+    # halves add (two 90-degree arcs in a row: about 60). Every goal is a waypoint.
+    marks = np.union1d([0, len(plan.cells) - 1], route_marks(plan.primitives, table))
+    points = plan.cells[marks]
+    bearings = np.array([compass_of_move(*d) for d in np.diff(points, axis=0).tolist()])
+    changes = angle_between(np.concatenate([[mission.start_heading], bearings[:-1]]), bearings)
+    ends = primitive_ends(plan.primitives, table).tolist()
+    turning = [table[p].turn != 0 for p in plan.primitives.tolist()]
+    meet = {ends[i] for i in range(len(ends) - 1) if turning[i] and turning[i + 1]}
+    at_meet = np.array([m in meet for m in marks[:-1].tolist()])
+    assert changes[~at_meet].max() <= 45.0 + 1e-9 and changes.max() <= 75.0
+    assert {*map(tuple, mission.goals)} <= {*map(tuple, plan.cells[plan.marks].tolist())}
+    assert plan.drive.faults == 0
+    # The pivot route's corners are 90 degrees: that is what the car could not follow.
+    pivot = plan_route(mission.grid, mission.start, mission.goals, mission.start_heading, mission.planner,
+                       mission.vehicle)
+    pivot_bearings = [compass_of_move(*d) for d in np.diff(pivot.cells[pivot.marks], axis=0).tolist()]
+    assert angle_between(np.array(pivot_bearings[:-1]), np.array(pivot_bearings[1:])).max() >= 90.0
+
+
+def test_plan_says_what_it_planned_for_a_car(tmp_path):
+    path = tmp_path / "car.yaml"
+    path.write_text((MISSIONS / "warehouse.yaml").read_text().replace(
+        "wp_radius_m: 0.25}", "wp_radius_m: 0.25, steering: ackermann, turn_radius_m: 0.9}"))
+    plan = [sys.executable, "-m", "rover_planner", "plan", str(path)]
+    car = subprocess.run(plan, capture_output=True, text=True, timeout=300)
+    assert car.returncode == 0, car.stderr
+    assert "amended over the car lattice (8 headings, arcs of at least 0.9 m)" in car.stdout
+    pivots = subprocess.run([*plan, "--algorithm", "astar"], capture_output=True, text=True, timeout=300)
+    assert pivots.returncode == 0, pivots.stderr
+    assert "warning: vehicle.steering is ackermann, but astar plans pivot turns the vehicle cannot make" \
+        in pivots.stdout

@@ -1,10 +1,11 @@
 """The car lattice: its primitives, exactness against a brute-force Dijkstra over (cell, heading), and the
-warehouse planned for a car."""
+warehouse planned and driven for a car (the stub's Ackermann frame)."""
 
 from __future__ import annotations
 
 import itertools
 import math
+import re
 import subprocess
 import sys
 from dataclasses import replace
@@ -17,6 +18,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from rover_planner.mission.schema import load_mission
+from rover_planner.operations.sitl_process import free_udp_port
 from rover_planner.planning.car_lattice import (
     CarLattice,
     Primitive,
@@ -153,6 +155,32 @@ def test_warehouse_car_route_is_arcs_and_its_waypoints_turn_45_degrees_at_most()
                        mission.vehicle)
     pivot_bearings = [compass_of_move(*d) for d in np.diff(pivot.cells[pivot.marks], axis=0).tolist()]
     assert angle_between(np.array(pivot_bearings[:-1]), np.array(pivot_bearings[1:])).max() >= 90.0
+
+
+def test_simulated_car_drives_the_warehouse_clear(tmp_path):
+    # ArduPilot's default rover steers like a car: `run` reads it from the vehicle's SERVOn_FUNCTIONs and
+    # TURN_RADIUS and plans routes it can drive; the hidden pallet in bay 1 is found and driven round.
+    port = free_udp_port()
+    stub = subprocess.Popen([sys.executable, "-m", "sitl_stub", "--mission", str(MISSIONS / "warehouse.yaml"),
+                             "--connect", f"udpin:127.0.0.1:{port}", "--lockstep", "--frame", "ackermann"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        r = subprocess.run([sys.executable, "-m", "rover_planner", "run", str(MISSIONS / "warehouse.yaml"),
+                            "--connect", f"udpout:127.0.0.1:{port}", "--lockstep", "--no-log"],
+                           capture_output=True, text=True, timeout=400, cwd=tmp_path)
+    finally:
+        stub.terminate()
+        try:
+            stub.communicate(timeout=20)
+        finally:
+            if stub.poll() is None:
+                stub.kill()
+                stub.wait(timeout=10)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "steers like a car (TURN_RADIUS 0.9 m): planning routes it can drive" in r.stdout
+    summary = r.stdout.strip().splitlines()[-1]
+    assert summary.startswith("goal reached") and re.search(r" 0 collisions, 0 clearance violations", summary), \
+        summary
 
 
 def test_plan_says_what_it_planned_for_a_car(tmp_path):

@@ -38,3 +38,27 @@ def test_the_vehicles_wp_radius_is_planned_for_not_the_missions(tmp_path):
     assert [(e["kind"], e["WP_RADIUS"]) for e in events] == [("vehicle_params", 2.0)]
     assert "the mission says WP_RADIUS 0.3" in events[0]["message"]
     assert shown == [events[0]["message"] + "\n"]  # said on the terminal too, not only in the log
+
+
+def test_a_vehicle_that_steers_like_a_car_is_planned_for_as_one(tmp_path):
+    mission = wall_mission()  # says nothing of steering: skid, TURN_RADIUS 0.9 m
+    with simulator_thread(mission, speedup=10.0, frame="ackermann") as sim:
+        sim.params.set("TURN_RADIUS", 1.5)
+        conn = connect(f"udpout:127.0.0.1:{sim.link.address[1]}")
+        rec = Recorder(tmp_path / "run.mcap")
+        try:
+            vehicle = wait_vehicle(conn, 10)
+            shown: list[str] = []
+            run = MissionRun(conn, vehicle, mission, mission.planner, mission.grid.blocked, show=shown.append,
+                             log=RunLog(rec, mission))
+            run.read_vehicle_params()
+        finally:
+            conn.close()
+            rec.close()
+    assert (run.mission.vehicle.steering, run.mission.vehicle.turn_radius_m) == ("ackermann", 1.5)
+    events = [json.loads(m.data) for ch, m in LogReader(tmp_path / "run.mcap").messages()
+              if ch.topic == "/planner/events"]
+    frame = [e for e in events if e["kind"] == "vehicle_frame"]
+    assert len(frame) == 1 and frame[0]["turn_radius_m"] == 1.5 and frame[0]["steering"] == "ackermann"
+    assert "steers like a car (TURN_RADIUS 1.5 m): planning routes it can drive" in frame[0]["message"]
+    assert frame[0]["message"] + "\n" in shown

@@ -48,7 +48,7 @@ from rover_planner.mission.schema import Mission
 from rover_planner.planning.clearance import clearance
 from rover_planner.planning.grid import GridMap, inflate
 from rover_planner.planning.obstacle_map import cells_hit, obstacle_points, off_known
-from rover_planner.planning.planner import plan_route
+from rover_planner.planning.planner import plan_route, plans_for_a_car
 from rover_planner.planning.route import route_metrics
 from rover_planner.planning.settings import PlannerSettings
 from rover_planner.telemetry.run_log import RunLog
@@ -74,6 +74,7 @@ HOLD_RETRIES = 10  # ... for at most about 2 s
 STALL_S = 3.0
 STALL_MOVE_M = 0.05
 STALL_TURN_DEG = 2.0
+STOPPED_M_S = 0.05  # a car stopped to replan: slower than this
 ENDED_EARLY_LIMIT = 3  # missions the vehicle ends with goals left, in a row, before the run gives up
 # ArduPilot's output functions (SERVOn_FUNCTION): what says how the frame steers.
 SKID_FUNCTIONS = {73, 74}  # ThrottleLeft, ThrottleRight
@@ -359,11 +360,15 @@ class MissionRun:
                     self._ended_early()
             elif self.collided or self.blocked:
                 resume = self.collided
-                if self.blocked and self._blocked_ahead_m() < self._stop_horizon_m():
-                    self.log.event("stop", "info", "HOLD: an obstacle on the route is nearer than the rover "
-                                   "would drive before the replan is in")
+                car = self.mission.vehicle.steering == "ackermann"
+                if car or (self.blocked and self._blocked_ahead_m() < self._stop_horizon_m()):
+                    why = "a car cannot turn onto a route planned from where it was: it stops first" if car else \
+                        "an obstacle on the route is nearer than the rover would drive before the replan is in"
+                    self.log.event("stop", "info", f"HOLD: {why}")
                     set_mode(self.conn, self.vehicle, "HOLD", timeout_s=STOP_RESEND_S, retries=STOP_RETRIES)
                     self.mode, resume = ROVER_MODES["HOLD"], True
+                    if car:
+                        self._stand_still()
                 self.blocked = self.collided = False
                 self._replan(resume)
         except LinkError:
@@ -466,11 +471,27 @@ class MissionRun:
                          f"{', ' + figures if figures else ''}; planning for these"
                          f"{f' (the mission says {mission_says})' if differ else ''}",
                          "warning" if differ else "info", frame=frame or "", **heard)
-        if frame is not None and frame != "skid-steer":
-            turn = f", TURN_RADIUS {got['TURN_RADIUS']:g} m" if "TURN_RADIUS" in got else ""
-            self._notice("vehicle_frame", f"vehicle {self.vehicle.sysid} steers like a car{turn}: it cannot pivot, "
-                         "so it swings wide of the route's sharp corners and turns (planned for pivot turns); "
-                         "clearance is watched and every violation reported")
+        if frame is not None:
+            self._plan_for_frame("skid" if frame == "skid-steer" else "ackermann", got.get("TURN_RADIUS"))
+
+    def _plan_for_frame(self, steering: str, turn_radius_m: float | None) -> None:
+        """Plan for how the vehicle steers, whatever the mission says: a car (Ackermann) over the car lattice,
+        arcs of at least its TURN_RADIUS (planner.py); say so, and warn when the algorithm plans pivots it
+        cannot make."""
+        v = self.mission.vehicle
+        radius = turn_radius_m if turn_radius_m is not None else v.turn_radius_m
+        if (steering, radius) != (v.steering, v.turn_radius_m):
+            self.mission = replace(self.mission, vehicle=replace(v, steering=steering, turn_radius_m=radius))
+        if steering == "skid":
+            return
+        who = f"vehicle {self.vehicle.sysid} steers like a car (TURN_RADIUS {radius:g} m)"
+        if plans_for_a_car(self.settings, self.mission.vehicle):
+            self._notice("vehicle_frame", f"{who}: planning routes it can drive, arcs no tighter than {radius:g} m "
+                         "and no turning on the spot", "info", steering=steering, turn_radius_m=radius)
+        else:
+            self._notice("vehicle_frame", f"{who}: it cannot pivot, so it swings wide of the route's sharp corners "
+                         f"({self.settings.algorithm} plans pivot turns; amended plans for a car); clearance is "
+                         "watched and every violation reported", steering=steering, turn_radius_m=radius)
 
     def _notice(self, kind: str, text: str, severity: str = "warning", **fields: Any) -> None:
         """Something the user should know now: on the terminal as well as in the log."""
@@ -499,6 +520,16 @@ class MissionRun:
         text = f"{what}: {verdict}, AUTO"
         self.log.event("link_back" if what == "link back" else "recovered", "info", text)
         self.show(text + "\n")
+
+    def _stand_still(self) -> None:
+        """Wait (at most as long as braking from cruise speed takes, and a second) until the vehicle has
+        stopped, so that a car's replan starts where it stands: moving on while the route is planned and
+        uploaded, it would start the new route from behind its first waypoint and circle back to it."""
+        v = self.mission.vehicle
+        deadline = self.clock() + (v.speed_m_s / v.accel_m_s2 + 1.0) / max(self.clock_rate, 1e-3)
+        while math.hypot(*self.velocity) > STOPPED_M_S and self.clock() < deadline:
+            recv(self.conn, ["GLOBAL_POSITION_INT"], deadline - self.clock())
+        self._fresh_position()
 
     def _fresh_position(self, timeout_s: float = 2.0) -> None:
         """Wait (briefly) for the vehicle's position and attitude as they are now, to plan from there."""

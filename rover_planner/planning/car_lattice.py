@@ -57,8 +57,8 @@ from rover_planner.planning.search_core import (
     SearchLimits,
     SearchResult,
     SearchWorkspace,
+    _pop,
     _push,
-    _refill,
     is_cached,
 )
 from rover_planner.planning.turn_cost import N_CLASSES
@@ -275,17 +275,11 @@ def _expand_lattice(
         if used + n_leaving > rk.shape[0]:
             status = _FULL
             break
-        if heads[0] < 0:
-            last = _refill(rk, rn, heads)
-        e = heads[0]
-        heads[0] = rn[e]
-        s = rs[e]
-        rn[e] = free
-        free = e
+        s, free, last = _pop(rk, rs, rn, heads, free, last)
         size -= 1
         if flags[s] & _CLOSED:
             continue
-        if collecting and rk[e] >= collect_key:
+        if collecting and rk[free] >= collect_key:
             status = _FOUND
             break
         flags[s] |= _CLOSED

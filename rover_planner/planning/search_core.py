@@ -152,6 +152,20 @@ def _refill(rk: np.ndarray, rn: np.ndarray, heads: np.ndarray) -> np.uint64:
     return low
 
 
+@njit(cache=True, inline="always")
+def _pop(rk: np.ndarray, rs: np.ndarray, rn: np.ndarray, heads: np.ndarray, free: int,
+         last: np.uint64) -> tuple[int, int, np.uint64]:
+    """Take the open list's first entry (refilling bucket 0 when empty): its state, the entry (its key is
+    rk[entry], and it is the free list's new head) and the heap's new minimum."""
+    if heads[0] < 0:
+        last = _refill(rk, rn, heads)
+    e = heads[0]
+    heads[0] = rn[e]
+    s = rs[e]
+    rn[e] = free
+    return s, e, last
+
+
 @njit(cache=True)
 def _expand(
     blocked: np.ndarray, cell_cost: np.ndarray, row: int, shift: int, off: np.ndarray, dx: np.ndarray,
@@ -181,17 +195,11 @@ def _expand(
         if used + n_moves > rk.shape[0]:
             status = _FULL
             break
-        if heads[0] < 0:
-            last = _refill(rk, rn, heads)
-        e = heads[0]
-        heads[0] = rn[e]
-        s = rs[e]
-        rn[e] = free
-        free = e
+        s, free, last = _pop(rk, rs, rn, heads, free, last)
         size -= 1
         if flags[s] & _CLOSED:
             continue
-        if collecting and rk[e] >= collect_key:
+        if collecting and rk[free] >= collect_key:
             # Collecting arrival headings: every later arrival costs more than turning on the spot.
             status = _FOUND
             break

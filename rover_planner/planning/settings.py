@@ -70,8 +70,8 @@ class VehicleSettings:
             Rover, skid or Ackermann, strayed up to about 0.3 m from the warehouse's legs at 1.5 m/s).
         steering (str, "skid"): `skid` pivots on the spot (the pivot parameters apply); `ackermann` steers
             like a car and cannot: `amended` then plans over the car lattice (car_lattice.py), arcs of at
-            least `turn_radius_m` and no turning on the spot. run and serve read it from the vehicle's
-            SERVOn_FUNCTIONs.
+            least `turn_radius_m` and no turning on the spot, while `astar` and `paper` still plan pivot
+            turns (plan and run warn). run and serve read it from the vehicle's SERVOn_FUNCTIONs.
         turn_radius_m (float, 0.9): the tightest circle an Ackermann vehicle drives (TURN_RADIUS).
     """
 

@@ -140,7 +140,6 @@ def _centre_line(k: int, turn: int, radius: float, s: float, t: float) -> np.nda
     arc = radius * abs(turn) * math.pi / 4.0
     length = s + arc + t
     d = np.linspace(0.0, length, max(2, math.ceil(length / _SAMPLE) + 1))
-
     a = np.radians(45.0 * k) + side * np.clip(d - s, 0.0, arc) / radius
     # On the arc, the centre line is `radius` from the turn's centre, off to the side it turns to.
     from_start = side * radius * (_right_of(k)[None, :] - np.column_stack([np.cos(a), -np.sin(a)]))
@@ -205,8 +204,9 @@ def car_primitives(turn_radius_cells: float) -> tuple[Primitive, ...]:
     Headings 0 (north) and 1 (north-east) are computed; the others are those turned by multiples of 90
     degrees. A turn's arc is the widest that ends on the nearest cell centre it can, so often wider than the
     turn radius (4.83 cells for 3.6 below: north to north-east ending 2 cells east and 4 north, arc and
-    straight in one). The 90-degree arcs let a car turn round in 8 cells where two 45-degree ones, each
-    ending on a cell centre, need 12: the width of a warehouse aisle.
+    straight in one). The 90-degree arcs let that car turn round within 8 cells of width, where four
+    45-degree ones, each ending on a cell centre, take 12: more than the warehouse's 3 m aisles leave the
+    rover's centre (10 cells of 0.25 m).
 
     Example:
         >>> for p in car_primitives(3.6)[:5]:   # from north: straight on; 45 left, right; 90 left, right

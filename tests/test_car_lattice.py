@@ -121,6 +121,19 @@ def test_car_lattice_matches_oracle(problem, radius, change_cost, start_heading,
         assert single is not None and math.isclose(single.cost, expected, rel_tol=1e-9, abs_tol=1e-9)
 
 
+def test_a_car_route_back_through_its_start_cell_is_exact():
+    # The start is a state of the lattice: a car leaves it by any primitive of its heading, so a later pass
+    # through the start cell (here on to the second goal, behind the car) is searched like any other.
+    blocked = np.zeros((9, 9), dtype=bool)
+    start, goals, table = (2, 4), [(2, 5), (2, 3)], car_primitives(1.0)
+    result, reached = CarLattice(blocked, 1.0, 0.004).plan_tour(start, goals, 0.0, arrival_bound=math.inf)
+    assert result is not None and reached == len(goals)
+    assert (2, 4) in map(tuple, result.cells[1:].tolist())  # it drives through the start cell again
+    expected = oracle_lattice_tour_cost(blocked, start, goals, table, 0.0, 0.004)
+    assert math.isclose(result.cost, expected, rel_tol=1e-9, abs_tol=1e-9)
+    assert_drivable(blocked, table, result, start, goals, 0.0)
+
+
 def _warehouse_car():
     mission = load_mission(MISSIONS / "warehouse.yaml")
     return mission, replace(mission.vehicle, steering="ackermann", turn_radius_m=0.9)

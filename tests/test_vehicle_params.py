@@ -62,3 +62,21 @@ def test_a_vehicle_that_steers_like_a_car_is_planned_for_as_one(tmp_path):
     assert len(frame) == 1 and frame[0]["turn_radius_m"] == 1.5 and frame[0]["steering"] == "ackermann"
     assert "steers like a car (TURN_RADIUS 1.5 m): planning routes it can drive" in frame[0]["message"]
     assert frame[0]["message"] + "\n" in shown
+
+
+def test_the_vehicles_acceleration_and_pivot_rate_are_what_turns_cost(tmp_path):
+    # ArduPilot's ATC_ACCEL_MAX and WP_PIVOT_RATE set what a pivot costs and how long the route takes.
+    mission = wall_mission()
+    with simulator_thread(mission, speedup=10.0) as sim:
+        sim.params.set("ATC_ACCEL_MAX", 0.5)
+        sim.params.set("WP_PIVOT_RATE", 30.0)
+        conn = connect(f"udpout:127.0.0.1:{sim.link.address[1]}")
+        rec = Recorder(tmp_path / "run.mcap")
+        try:
+            run = MissionRun(conn, wait_vehicle(conn, 10), mission, mission.planner, mission.grid.blocked,
+                             show=lambda text: None, log=RunLog(rec, mission))
+            run.read_vehicle_params()
+        finally:
+            conn.close()
+            rec.close()
+    assert (run.mission.vehicle.accel_m_s2, run.mission.vehicle.pivot_rate_deg_s) == (0.5, 30.0)

@@ -279,7 +279,7 @@ def _expand_lattice(
         size -= 1
         if flags[s] & _CLOSED:
             continue
-        if collecting and rk[free] >= collect_key:
+        if collecting and rk[free] > collect_key:
             status = _FOUND
             break
         flags[s] |= _CLOSED
@@ -332,6 +332,32 @@ def _expand_lattice(
 
 
 @njit(cache=True)
+def _seed_lattice(s0: int, start_g: np.ndarray, ox: int, oy: int, g: np.ndarray, flags: np.ndarray,
+                  touched: np.ndarray, rk: np.ndarray, rs: np.ndarray, rn: np.ndarray, heads: np.ndarray,
+                  queue: np.ndarray) -> int:
+    """Empty the open list and put in it the start states s0 + k, having paid start_g[k] to face k (inf: not),
+    (ox, oy) from the goal; returns how many were touched.
+
+    Unlike the grid search's (search_core._seed), the start is a state here: a car does not turn on the
+    spot, so a start state leaves by every primitive of its heading, as any state does, and a later pass
+    through the start cell in that heading, dearer than start_g[k], has nothing more to offer.
+    """
+    heads[:] = -1
+    free, used, n = -1, 0, 0
+    h = np.sqrt(float(ox * ox + oy * oy))
+    for k in range(start_g.shape[0]):
+        if start_g[k] < np.inf:
+            s = s0 + k
+            g[s] = start_g[k]
+            flags[s] = _NO_PARENT
+            touched[n] = s
+            n += 1
+            free, used = _push(rk, rs, rn, heads, free, used, np.uint64(0), start_g[k] + h, s)
+    queue[0], queue[1], queue[2], queue[3] = free, used, n, 0
+    return n
+
+
+@njit(cache=True)
 def _trace_lattice(found: int, flags: np.ndarray, arriving: np.ndarray, p_off: np.ndarray,
                    p_start: np.ndarray) -> tuple[np.ndarray, int]:
     """The primitives from a start state to state `found`, in order, and that start state."""
@@ -352,7 +378,7 @@ def _trace_lattice(found: int, flags: np.ndarray, arriving: np.ndarray, p_off: n
 
 def lattice_is_compiled() -> bool:
     """Whether the car lattice's kernels are in numba's on-disk cache."""
-    return is_cached(_expand_lattice) and is_cached(_trace_lattice)
+    return is_cached(_expand_lattice) and is_cached(_seed_lattice) and is_cached(_trace_lattice)
 
 
 def _ragged(rows: list[np.ndarray], row: int) -> tuple[np.ndarray, np.ndarray]:
@@ -394,7 +420,11 @@ class LatticeWorkspace(SearchWorkspace):
         `goal` in any heading; None when none reaches it. `collect_arrivals` as SearchWorkspace.run."""
         goal_cell = self.cell_index(*goal)
 
-        def expand(budget: int, collect_f: float, n_touched: int) -> tuple[int, int, int, int]:
+        def seed() -> int:
+            return _seed_lattice(self.cell_index(*start) * N_HEADINGS, start_g, start[0] - goal[0], start[1] - goal[1],
+                                 self.g, self.flags, self.touched, self.rk, self.rs, self.rn, self.heads, self.queue)
+
+        def expand(budget: int, collect_f: float, n_touched: int, field: None) -> tuple[int, int, int, int]:
             return _expand_lattice(
                 self.blocked, self.cell_cost, self.row, goal_cell, self.leaving, self.p_off, self.p_end, self.p_code,
                 self.p_dx, self.p_dy, self.p_cost, self.clear_at, self.clear_off, self.swept_at, self.swept_off,
@@ -402,9 +432,11 @@ class LatticeWorkspace(SearchWorkspace):
                 budget, collect_f,
             )
 
-        return self._search(start, goal, start_g, H_EUCLIDEAN, self._no_bound, expand, limits, collect_arrivals)
+        # The kernel expands the goal state it finds (a loop on from there may arrive in another heading).
+        return self._search(start, goal, H_EUCLIDEAN, self._no_bound, seed, expand, limits, collect_arrivals,
+                            expands_found=True)
 
-    def _route(self, state: int, expanded: int, t0: float) -> SearchResult:
+    def _route(self, start: tuple[int, int], state: int, expanded: int, t0: float) -> SearchResult:
         prims, first = _trace_lattice(state, self.flags, self.arriving, self.p_off, self.p_start)
         cell = first >> 3
         y, x = divmod(cell, self.row)

@@ -43,8 +43,9 @@ from rover_planner.planning.turn_cost import CORNER_TIE_S, PivotModel, TurnCosts
 @dataclass(frozen=True)
 class RoutePlan:
     """Cells visiting every goal in order, their metrics, the expansions, the cost model and what a
-    90-degree pivot costs in it, and the waypoints among the cells as the vehicle drives them
-    (`drive`: marks, re-choices, faults left)."""
+    90-degree pivot costs in it, the waypoints among the cells as the vehicle drives them
+    (`drive`: marks, re-choices, faults left), and the heuristic(s) the search of the route used
+    (SearchResult.heuristic; a tour names each its legs used, in order)."""
 
     cells: np.ndarray
     metrics: RouteMetrics
@@ -54,6 +55,7 @@ class RoutePlan:
     cost: str = "time"
     arrivals_s: np.ndarray = field(default_factory=lambda: np.zeros(0))  # predicted, per waypoint (travel_time.py)
     primitives: np.ndarray | None = None  # a car route's moves (car_lattice.py, `car_primitives`); None: grid cells
+    heuristic: str = ""
 
     @property
     def marks(self) -> np.ndarray:
@@ -78,6 +80,7 @@ def warm_up() -> None:
     # first replan that needs them, they would cost seconds while the rover drives on.
     jog = np.array([[0, 0], [1, 0], [1, 1], [2, 1], [2, 2]])
     drivable_marks(jog, np.arange(5), np.array([4]), free, 1.0, DriveModel(0.1, 1.2, 30.0, 1.0))
+    predict_arrivals(jog.astype(float), 0.0, PivotModel(1.0, 1.0, 60.0, 60.0, 0.0))
 
 
 def resolve_turn_cost_m(settings: PlannerSettings, vehicle: VehicleSettings) -> float:
@@ -194,8 +197,8 @@ def plan_route(
     model = DriveModel.of(vehicle, grid.resolution)
     margin = planning_margin(grid, settings, vehicle)
     table = car_primitives(vehicle.turn_radius_m / grid.resolution) if plans_for_a_car(settings, vehicle) else ()
-    route, prims, expanded = _search(blocked, margin, grid, start, goals, start_heading, settings, vehicle, turns,
-                                     turn_cells, limits)
+    route, prims, expanded, heuristic = _search(blocked, margin, grid, start, goals, start_heading, settings, vehicle,
+                                                turns, turn_cells, limits)
     drive = _drivable(route, prims, table, goals, grid, model, start_m)
     # A leg no choice of the route's waypoints drives clear (a one-cell jog beside a pillar, too short
     # to be driven, too tight to be cut): search again with that stretch of route closed, and keep
@@ -210,15 +213,15 @@ def plan_route(
                 if (x, y) not in keep:
                     closed[y, x] = True
         try:
-            other, other_prims, more = _search(closed, margin, grid, start, goals, start_heading, settings, vehicle,
-                                               turns, turn_cells, limits)
+            other, other_prims, more, other_heuristic = _search(closed, margin, grid, start, goals, start_heading,
+                                                                settings, vehicle, turns, turn_cells, limits)
         except NoRouteError:
             break
         expanded += more
         other_drive = _drivable(other, other_prims, table, goals, grid, model, start_m)
         if (other_drive.faults, other_drive.intrusion_m) >= (drive.faults, drive.intrusion_m):
             break
-        route, prims, drive, blocked = other, other_prims, other_drive, closed
+        route, prims, drive, blocked, heuristic = other, other_prims, other_drive, closed, other_heuristic
     # Every algorithm's route is measured by the mission's cost, so that their figures compare; a car
     # route by the arcs it drives, not by the staircase of its cells.
     if prims is not None:
@@ -231,7 +234,7 @@ def plan_route(
     if start_m is not None:
         points[0] = start_m
     arrivals = predict_arrivals(points, start_heading, pivot_model(vehicle))
-    return RoutePlan(route, metrics, expanded, turn_cost_m, drive, settings.cost, arrivals, prims)
+    return RoutePlan(route, metrics, expanded, turn_cost_m, drive, settings.cost, arrivals, prims, heuristic)
 
 
 def _search(
@@ -246,10 +249,11 @@ def _search(
     turns: TurnCosts,
     turn_cells: float,
     limits: SearchLimits,
-) -> tuple[np.ndarray, np.ndarray | None, int]:
+) -> tuple[np.ndarray, np.ndarray | None, int, str]:
     """The route's cells over `blocked` by the mission's algorithm, its car-lattice primitives (None for a
-    grid route), and the expansions it took; `margin` is each cell's extra cost; `turns` prices heading
-    changes for amended, `turn_cells` per 90 degrees for the paper's literal method (which knows no margin)."""
+    grid route), the expansions and the heuristics it took (each used once, in the order of the legs);
+    `margin` is each cell's extra cost; `turns` prices heading changes for amended, `turn_cells` per 90
+    degrees for the paper's literal method (which knows no margin)."""
     car = plans_for_a_car(settings, vehicle)
     diagonal = settings.connectivity == 8 or car
     try:
@@ -262,16 +266,16 @@ def _search(
                 raise NoRouteError(_unreachable_reason(blocked, here, goal, diagonal) or
                                    f"no route a car turning no tighter than {vehicle.turn_radius_m:g} m "
                                    f"(vehicle.turn_radius_m) can drive from {_place(here)} to goal {_place(goal)}")
-            return tour.cells, tour.primitives, tour.expanded
+            return tour.cells, tour.primitives, tour.expanded, tour.heuristic
         if settings.algorithm == "amended":
             planner = AmendedAStar(blocked, settings.connectivity, turns, settings.heuristic, cell_cost=margin)
             tour, reached = planner.plan_tour(start, goals, start_heading, limits)
             if tour is None:
                 here, goal = _legs(start, goals)[reached]
                 raise NoRouteError(_unreachable_reason(blocked, here, goal, diagonal))
-            return tour.cells, None, tour.expanded
+            return tour.cells, None, tour.expanded, tour.heuristic
         pieces = [np.array([start], dtype=np.int64)]
-        heading, expanded = start_heading, 0
+        heading, expanded, used = start_heading, 0, {}
         astar = None
         if settings.algorithm == "astar":
             astar = AStar(blocked, settings.connectivity, settings.heuristic, cell_cost=margin)
@@ -283,10 +287,11 @@ def _search(
             if leg is None:
                 raise NoRouteError(_unreachable_reason(blocked, here, goal, diagonal))
             expanded += leg.expanded
+            used[leg.heuristic] = None
             pieces.append(leg.cells[1:])
             if len(leg.cells) > 1:
                 heading = float(move_bearings(leg.cells[-2:])[0])
-        return np.concatenate(pieces), None, expanded
+        return np.concatenate(pieces), None, expanded, ", ".join(used)
     except MemoryError:
         states = "over the car lattice" if car else \
             f"({'with headings, ' if settings.algorithm == 'amended' else ''}{settings.connectivity}-connected)"

@@ -88,6 +88,8 @@ class SearchResult:
     start_heading: int = 0  # index of the heading the route left the start in
     # With collect_arrivals: the best route arriving in each heading k that can beat turning on the spot.
     arrivals: dict[int, SearchResult] = field(default_factory=dict)
+    # A car-lattice route (car_lattice.py): the motion primitives it drives, in order; empty for a grid route.
+    primitives: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     # The distance heuristic the search used: "manhattan", "octile", "euclidean", "field" (the distance
     # field from the first expansion), e.g. "octile+field" (switched to it during the search), or
     # "none" (already at the goal).
@@ -190,6 +192,20 @@ def _refill(rk: np.ndarray, rn: np.ndarray, heads: np.ndarray) -> np.uint64:
     return low
 
 
+@njit(cache=True, inline="always")
+def _pop(rk: np.ndarray, rs: np.ndarray, rn: np.ndarray, heads: np.ndarray, free: int,
+         last: np.uint64) -> tuple[int, int, np.uint64]:
+    """Take the open list's first entry (refilling bucket 0 when empty): its state, the entry (its key is
+    rk[entry], and it is the free list's new head) and the heap's new minimum."""
+    if heads[0] < 0:
+        last = _refill(rk, rn, heads)
+    e = heads[0]
+    heads[0] = rn[e]
+    s = rs[e]
+    rn[e] = free
+    return s, e, last
+
+
 @njit(cache=True)
 def _expand(
     blocked: np.ndarray, cell_cost: np.ndarray, row: int, shift: int, off: np.ndarray, dx: np.ndarray,
@@ -220,17 +236,11 @@ def _expand(
         if used + n_moves > rk.shape[0]:
             status = _FULL
             break
-        if heads[0] < 0:
-            last = _refill(rk, rn, heads)
-        e = heads[0]
-        heads[0] = rn[e]
-        s = rs[e]
-        rn[e] = free
-        free = e
+        s, free, last = _pop(rk, rs, rn, heads, free, last)
         size -= 1
         if flags[s] & _CLOSED:
             continue
-        if collecting and rk[e] > collect_key:
+        if collecting and rk[free] > collect_key:
             # Collecting arrival headings: every later arrival costs more than turning on the spot.
             status = _FOUND
             break
@@ -576,20 +586,28 @@ class SearchWorkspace:
                  cell_cost: np.ndarray | None = None) -> None:
         if n_headings not in (1, moves.connectivity):
             raise ValueError(f"n_headings must be 1 or {moves.connectivity}, not {n_headings}")
+        self.moves = moves
+        self._allocate(blocked, 1, n_headings, learn, cell_cost)
+        self.off = (moves.dy * self.row + moves.dx).astype(np.int64)
+        self._cost_tables: dict[int, tuple[TurnCosts | None, np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def _allocate(self, blocked: np.ndarray, pad: int, n_headings: int, learn: bool,
+                  cell_cost: np.ndarray | None) -> None:
+        """The grid padded with `pad` blocked cells on every side (as far as one move reaches, so that moves
+        need no bounds checks), per-cell costs, and the per-state buffers."""
         self.height, self.width = blocked.shape
-        self.row = self.width + 2
-        padded = np.ones((self.height + 2, self.row), dtype=np.uint8)
-        padded[1:-1, 1:-1] = blocked
+        self.pad = pad
+        self.row = self.width + 2 * pad
+        padded = np.ones((self.height + 2 * pad, self.row), dtype=np.uint8)
+        padded[pad:-pad, pad:-pad] = blocked
         self.blocked = padded.reshape(-1)
         self.cell_cost = np.zeros(0)
         if cell_cost is not None and cell_cost.any():
             costs = np.zeros(padded.shape)
-            costs[1:-1, 1:-1] = cell_cost
+            costs[pad:-pad, pad:-pad] = cell_cost
             self.cell_cost = costs.reshape(-1)
-        self.moves = moves
         self.shift = int(n_headings).bit_length() - 1
         self.n_headings = n_headings
-        self.off = (moves.dy * self.row + moves.dx).astype(np.int64)
         n_states = self.blocked.shape[0] * n_headings
         index = np.int32 if n_states < 2**31 else np.int64
         self.g = np.full(n_states, np.inf)
@@ -604,17 +622,16 @@ class SearchWorkspace:
         self.touched = np.empty(max(1024, n_states // 16), dtype=index)
         self.learned = np.zeros(n_states if learn else 0)
         self.learned_goal: tuple[int, int] | None = None
-        self._cost_tables: dict[int, tuple[TurnCosts | None, np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def cell_index(self, x: int, y: int) -> int:
         """Index of cell (x, y) in the padded grid."""
-        return (y + 1) * self.row + x + 1
+        return (y + self.pad) * self.row + x + self.pad
 
     def block(self, cells: np.ndarray) -> np.ndarray:
         """Mark (N, 2) cells (x, y) blocked; the learned heuristic stays valid. Returns their padded
         indices (for the distance fields to the same map)."""
         cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
-        index = (cells[:, 1] + 1) * self.row + cells[:, 0] + 1
+        index = (cells[:, 1] + self.pad) * self.row + cells[:, 0] + self.pad
         self.blocked[index] = 1
         return index
 
@@ -665,6 +682,50 @@ class SearchWorkspace:
         + the turn bound, re-keying what is open: still exact, since both are consistent. Raises
         PlanningLimitError when `limits` are exceeded.
         """
+        edge, dom, h_turn = self._costs(turns)
+        turn_h = bool(h_turn.any())
+        m, goal_cell = self.moves, self.cell_index(*goal)
+
+        def seed() -> int:
+            return _seed(self.cell_index(*start), start_g, goal_cell, self.row, self.shift, self.off, m.dx, m.dy,
+                         m.step, self.blocked, self.cell_cost, h_kind, turn_h, h_turn, self.learned, self.g,
+                         self.flags, self.touched, self.rk, self.rs, self.rn, self.heads, self.queue)
+
+        def expand(budget: int, collect_f: float, n_touched: int,
+                   field: DistanceField | None) -> tuple[int, int, int, int]:
+            kind, blocked, dist = (h_kind, self.blocked, _NO_FIELD) if field is None else (H_FIELD, field.dead,
+                                                                                             field.dist)
+            return _expand(
+                blocked, self.cell_cost, self.row, self.shift, self.off, m.dx, m.dy, edge, dom, turn_h, goal_cell,
+                kind, h_turn, dist, self.learned, self.g, self.flags, self.touched, n_touched, self.rk, self.rs,
+                self.rn, self.heads, self.queue, budget, collect_f,
+            )
+
+        return self._search(start, goal, h_kind, h_turn, seed, expand, limits, collect_arrivals,
+                            field_source=field_source, field_after=field_after)
+
+    def _search(
+        self,
+        start: tuple[int, int],
+        goal: tuple[int, int],
+        h_kind: int,
+        h_turn: np.ndarray,
+        seed: Callable[[], int],
+        expand: Callable[[int, float, int, DistanceField | None], tuple[int, int, int, int]],
+        limits: SearchLimits,
+        collect_arrivals: float | None,
+        *,
+        field_source: Callable[[], DistanceField] | None = None,
+        field_after: int = 0,
+        expands_found: bool = False,
+    ) -> SearchResult | None:
+        """Run `seed()` (fill the open list from the start; returns the states it touched) and then
+        `expand(budget, collect_f, n_touched, field)` (a kernel over this workspace's buffers, with the
+        distance field once the search has switched to it, else None; returning status, found state,
+        expansions and states touched) in slices until it finds the goal, runs dry or exceeds `limits`;
+        grows the open list when it fills. `field_source` and `field_after` as run(); collecting
+        arrivals, the goal state found first is put back on the open list to be expanded, unless the
+        kernel expands it itself (`expands_found`)."""
         t0 = time.perf_counter()
         if tuple(start) == tuple(goal):
             # Already there: no move, so no rotation to pay either.
@@ -673,36 +734,28 @@ class SearchWorkspace:
         if learn and self.learned_goal != tuple(goal):
             self.learned[:] = 0.0  # learned distances are to one goal only
             self.learned_goal = tuple(goal)
-        m, nh = self.moves, self.n_headings
+        nh = self.n_headings
         goal_cell = self.cell_index(*goal)
-        edge, dom, h_turn = self._costs(turns)
         turn_h = bool(h_turn.any())
-        n_touched = _seed(self.cell_index(*start), start_g, goal_cell, self.row, self.shift, self.off, m.dx, m.dy,
-                          m.step, self.blocked, self.cell_cost, h_kind, turn_h, h_turn, self.learned, self.g,
-                          self.flags, self.touched, self.rk, self.rs, self.rn, self.heads, self.queue)
+        n_touched = seed()
         expanded, found, collect_f = 0, -1, -1.0
-        kind, blocked, dist = h_kind, self.blocked, _NO_FIELD
+        field: DistanceField | None = None
         heuristic, field_s = _H_NAMES[h_kind], 0.0
         try:
             while True:
                 budget = min(_SLICE_EXPANSIONS, limits.max_expansions - expanded)
-                if field_source is not None and kind != H_FIELD:
+                if field_source is not None and field is None:
                     if expanded >= field_after:
                         t1 = time.perf_counter()
-                        f = field_source()
+                        field = field_source()
                         field_s = time.perf_counter() - t1
-                        _rekey(goal_cell, self.row, self.shift, h_kind, turn_h, h_turn, f.dist, self.learned,
+                        _rekey(goal_cell, self.row, self.shift, h_kind, turn_h, h_turn, field.dist, self.learned,
                                self.g, self.flags, self.touched, n_touched, self.rk, self.rs, self.rn,
                                self.heads, self.queue)
-                        kind, blocked, dist = H_FIELD, f.dead, f.dist
                         heuristic = f"{heuristic}+field" if expanded else "field"
                     else:
                         budget = min(budget, field_after - expanded)
-                status, hit, n, n_touched = _expand(
-                    blocked, self.cell_cost, self.row, self.shift, self.off, m.dx, m.dy, edge, dom,
-                    turn_h, goal_cell, kind, h_turn, dist, self.learned, self.g, self.flags, self.touched,
-                    n_touched, self.rk, self.rs, self.rn, self.heads, self.queue, budget, collect_f,
-                )
+                status, hit, n, n_touched = expand(budget, collect_f, n_touched, field)
                 expanded += n
                 if status == _FOUND and collect_f < 0.0:
                     found = hit
@@ -711,9 +764,10 @@ class SearchWorkspace:
                         # (No lower than the key it was found at: rounding may leave that an ulp above g.)
                         found_f = float(self.queue[3:4].view(np.float64)[0])
                         collect_f = max(float(self.g[found]) + collect_arrivals, found_f)
-                        if self.queue[1] >= self.rk.shape[0]:
-                            self._grow()
-                        _reopen(found, self.flags, self.g, self.rk, self.rs, self.rn, self.heads, self.queue)
+                        if not expands_found:
+                            if self.queue[1] >= self.rk.shape[0]:
+                                self._grow()
+                            _reopen(found, self.flags, self.g, self.rk, self.rs, self.rn, self.heads, self.queue)
                         continue
                 if status == _FOUND or (status == _EXHAUSTED and found >= 0):
                     best = self._result(start, found, expanded, t0, goal_cell if collect_f >= 0.0 else -1)

@@ -7,7 +7,9 @@ the Moving AI maps in ../shared/benchmarks/movingai/ (skipped if absent) and on 
 random grids with 25% blocked cells. Prints per map the median ms per query, ratios
 ours/peer, expanded nodes, the time in the reverse search (the distance field) per
 query and how many queries used it, whether 8c costs equal the scenario's
-optimal_length, and the mean turns per route.
+optimal_length, and the mean turns per route. The `plan astar 4c` / `plan amended 4c` rows are
+the whole of planning as `rover-planner plan` does it on the defaults (inflation, margin, search,
+drivable waypoints, metrics, predicted times; not the geodesy): the end-to-end column.
 
     pip install -e '.[bench]'
     python benchmarks/planner_bench.py                 # everything
@@ -28,10 +30,14 @@ from pathlib import Path
 
 import numpy as np
 
+from rover_planner.common.errors import NoRouteError
 from rover_planner.mission.map_files import load_movingai
 from rover_planner.planning.amended_astar import AmendedAStar
 from rover_planner.planning.astar import AStar
+from rover_planner.planning.grid import GridMap
+from rover_planner.planning.planner import plan_route, warm_up
 from rover_planner.planning.route import route_metrics
+from rover_planner.planning.settings import PlannerSettings, VehicleSettings
 from rover_planner.planning.turn_cost import auto_turn_cost_m
 
 REPO = Path(__file__).resolve().parents[1]
@@ -171,7 +177,23 @@ def ours(blocked: np.ndarray) -> dict[str, Callable[[Query], tuple[np.ndarray, i
 
         return run
 
-    return {k: wrap(p) for k, p in planners.items()}
+    def end_to_end(algorithm: str):
+        grid = GridMap(blocked, 1.0)
+        settings, vehicle = PlannerSettings(algorithm=algorithm, connectivity=4), VehicleSettings()
+
+        def run(q: Query):
+            # What `rover-planner plan` does but the geodesy: inflation, margin, search, drivable waypoints,
+            # metrics and predicted times, on the defaults (the time cost: 7 cells per 90-degree pivot here).
+            try:
+                r = plan_route(grid, q.start, [q.goal], None, settings, vehicle)
+            except NoRouteError:
+                return None
+            return r.cells, r.expanded, 0.0, r.heuristic
+
+        return run
+
+    return {**{k: wrap(p) for k, p in planners.items()},
+            "plan astar 4c": end_to_end("astar"), "plan amended 4c": end_to_end("amended")}
 
 
 def bench_map(name: str, blocked: np.ndarray, queries: list[Query], peer_makers: dict) -> None:
@@ -216,7 +238,9 @@ def bench_map(name: str, blocked: np.ndarray, queries: list[Query], peer_makers:
               f"{exact:>13s}")
     pairs = [("astar 4c", "pyastar2d 4c"), ("astar 8c", "pyastar2d 8c"), ("astar 8c", "tcod 8c exact"),
              ("amended 4c", "pyastar2d 4c"), ("amended 8c", "pyastar2d 8c"), ("astar 4c", "tcod 4c"),
-             ("amended 4c field", "pyastar2d 4c"), ("amended 8c field", "pyastar2d 8c")]
+             ("amended 4c field", "pyastar2d 4c"), ("amended 8c field", "pyastar2d 8c"),
+             ("plan astar 4c", "pyastar2d 4c"), ("plan amended 4c", "pyastar2d 4c"),
+             ("plan astar 4c", "astar 4c"), ("plan amended 4c", "amended 4c")]
     ratios = [f"{a}/{b} = {med[a] / med[b]:.2f}x" for a, b in pairs if a in med and b in med]
     print("ratios: " + "; ".join(ratios))
     for c in ("4c", "8c"):
@@ -236,6 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     n = 8 if args.quick else args.queries
     peer_makers = peers()
     # Warm the compiled core so the first map does not pay for loading it.
+    warm_up()
     for c in (4, 8):
         AmendedAStar(np.zeros((8, 8), dtype=bool), c, 1.0).plan((0, 0), (7, 7))
         AmendedAStar(np.zeros((8, 8), dtype=bool), c, 1.0, heuristic="field").plan((0, 0), (7, 7))

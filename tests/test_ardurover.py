@@ -5,6 +5,7 @@ names an ArduRover SITL binary (see docs/ardupilot.md); CI checks the same rules
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import re
@@ -87,11 +88,19 @@ def test_run_warehouse_twice_in_a_row(model: str) -> None:
 @pytest.mark.parametrize("model", MODELS)
 def test_ctrl_c_mid_run_holds_before_the_planner_lets_go(model: str) -> None:
     [r] = _boot(model, "warehouse.yaml", [{"argv": ["run", str(MISSIONS / "warehouse.yaml"), *VEHICLE],
-                                           "interrupt_on": "waypoint 3/"}])
+                                           "interrupt_on": "waypoint 3/", "watch_s": 6.0}])
     assert r["rc"] == 130 and "vehicle 1 in HOLD (acknowledged)" in r["out"], r["err"]
     assert r["mode"] == HOLD
+    # Stopping takes a moment (ArduPilot's car coasts to a stop in HOLD from the several m/s it does on its
+    # arcs): the rover must not go far, and must be slowing, not driving on.
     lats, lons = zip(*r["positions"], strict=True)
-    assert max(lats) - min(lats) < 1e-5 and max(lons) - min(lons) < 1e-5  # standing still afterwards
+    assert max(lats) - min(lats) < 1e-4 and max(lons) - min(lons) < 1e-4  # within about 10 m
+
+    def moved(points: list) -> float:
+        return sum(abs(a[0] - b[0]) + abs(a[1] - b[1]) for a, b in itertools.pairwise(points))
+
+    half = len(r["positions"]) // 2
+    assert moved(r["positions"][half:]) <= 0.5 * moved(r["positions"][: half + 1]) + 1e-6
 
 
 @pytest.mark.parametrize("model", MODELS)

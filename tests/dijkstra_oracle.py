@@ -25,6 +25,13 @@ def _turn(a: float, b: float) -> float:
     return min(d, 360.0 - d)
 
 
+def _done_after(goals: list[tuple[int, int]], x: int, y: int, done: int) -> int:
+    """How many goals are done once the route stands on (x, y), having done `done` of them."""
+    while done < len(goals) and goals[done] == (x, y):
+        done += 1
+    return done
+
+
 def move_allowed(blocked: np.ndarray, x: int, y: int, dx: int, dy: int) -> bool:
     h, w = blocked.shape
     nx, ny = x + dx, y + dy
@@ -66,12 +73,7 @@ def oracle_tour_cost(
     price = turn_cost if callable(turn_cost) else (lambda degrees: turn_cost * degrees / 90.0)
     first_price = start_turn or price
 
-    def done_after(x: int, y: int, done: int) -> int:
-        while done < len(goals) and goals[done] == (x, y):
-            done += 1
-        return done
-
-    d0 = done_after(start[0], start[1], 0)
+    d0 = _done_after(goals, start[0], start[1], 0)
     best: dict[tuple[int, int, float | None, int], float] = {(start[0], start[1], start_heading, d0): 0.0}
     heap: list[tuple[float, int, int, float | None, int]] = [(0.0, start[0], start[1], start_heading, d0)]
     while heap:
@@ -87,7 +89,7 @@ def oracle_tour_cost(
             first = (x, y) == start and c == 0.0 and hd == start_heading
             turn = 0.0 if hd is None else (first_price if first else price)(_turn(hd, b))
             nc = c + math.hypot(dx, dy) + turn + (0.0 if cell_cost is None else cell_cost[y + dy, x + dx])
-            nd = done_after(x + dx, y + dy, done)
+            nd = _done_after(goals, x + dx, y + dy, done)
             key = (x + dx, y + dy, b, nd)
             if nc < best.get(key, math.inf) - 1e-12:
                 best[key] = nc
@@ -110,13 +112,8 @@ def oracle_lattice_tour_cost(
     `start_heading` (any without one), never turning on the spot."""
     h, w = blocked.shape
 
-    def done_after(x: int, y: int, done: int) -> int:
-        while done < len(goals) and goals[done] == (x, y):
-            done += 1
-        return done
-
     first = range(8) if start_heading is None else [min(range(8), key=lambda k: (_turn(45.0 * k, start_heading), k))]
-    d0 = done_after(*start, 0)
+    d0 = _done_after(goals, *start, 0)
     best = {(start[0], start[1], k, d0): 0.0 for k in first}
     heap = [(0.0, start[0], start[1], k, d0) for k in first]
     while heap:
@@ -135,7 +132,7 @@ def oracle_lattice_tour_cost(
             if cell_cost is not None:
                 nc += sum(cell_cost[y + int(dy), x + int(dx)] for dx, dy in p.swept)
             nx, ny = x + p.dx, y + p.dy
-            key = (nx, ny, p.end, done_after(nx, ny, done))
+            key = (nx, ny, p.end, _done_after(goals, nx, ny, done))
             if nc < best.get(key, math.inf) - 1e-12:
                 best[key] = nc
                 heapq.heappush(heap, (nc, *key))

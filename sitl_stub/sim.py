@@ -141,8 +141,7 @@ class Simulator:
         self.requested: list[tuple[str, Requester]] = []  # REQUEST_MESSAGE answers, sent after the ACK
         self.stopped = False
         # Per-step caches: geodetic conversions and the lidar scan cost more than the physics.
-        self._local_cache: dict[int, tuple[float, float]] = {}
-        self._target_cache: dict[tuple[float, float], tuple[float, float]] = {}
+        self._local_cache: dict[tuple[float, float], tuple[float, float]] = {}
         self._home_local = geo_to_enu(self.origin, self.home)[:2]
         self._geo_at: tuple[float, GeoPoint] | None = None
         self._scan_at: tuple[float, np.ndarray] | None = None
@@ -333,11 +332,13 @@ class Simulator:
     # --- driving -------------------------------------------------------------------------
 
     def _local(self, item: Item) -> tuple[float, float]:
-        """Metres east/north of the map corner of a mission item (cached until the mission changes)."""
-        if item.seq not in self._local_cache:
+        """Metres east/north of the map corner of a mission item (the conversion kept per lat/lon, as it is
+        asked for every step)."""
+        key = (item.lat, item.lon)
+        if key not in self._local_cache:
             e, n, _ = geo_to_enu(self.origin, GeoPoint(item.lat, item.lon, self.origin.alt))
-            self._local_cache[item.seq] = (e, n)
-        return self._local_cache[item.seq]
+            self._local_cache[key] = (e, n)
+        return self._local_cache[key]
 
     def position(self) -> GeoPoint:
         """The rover's geodetic position now (computed once per step)."""
@@ -412,13 +413,8 @@ class Simulator:
             self._complete()
 
     def _target(self, item: Item) -> tuple[float, float]:
-        """Where a (copied) navigation command goes, in metres: from the copy, not from storage (the
-        conversion kept per lat/lon, as it is asked for every step)."""
-        key = (item.lat, item.lon)
-        if key not in self._target_cache:
-            e, n, _ = geo_to_enu(self.origin, GeoPoint(item.lat, item.lon, self.origin.alt))
-            self._target_cache[key] = (e, n)
-        return self._target_cache[key]
+        """Where a (copied) navigation command goes, in metres: from the copy, not from storage."""
+        return self._local(item)
 
     def _stops_at(self, seq: int, target: tuple[float, float]) -> bool:
         """Whether to arrive stopped: at the last item, or (skid steering) before a turn sharp enough to pivot."""
@@ -528,7 +524,6 @@ class Simulator:
         neither); only a RUNNING mission in AUTO notices, through AP_Mission_ChangeDetector (the next few
         navigation commands from the current one changed), and restarts the current index of the new mission
         (ModeAuto::update, AP_Mission::restart_current_nav_cmd)."""
-        self._local_cache.clear()
         running = self.mode == AUTO and not self.waiting_to_start and self.mission_state == RUNNING
         if running and _upcoming(old, self.current) != _upcoming(self.missions.items, self.current):
             if 1 <= self.current < self.missions.count and self._set_current_cmd(self.current):

@@ -49,6 +49,8 @@ CASES = [
     (_with(planner="{cost: fastest}"), "planner.cost", "one of"),
     (_with(planner="{margin_cost: -2}"), "planner.margin_cost", "must be >= 0"),
     (_with(vehicle="{tracking_m: -0.1}"), "vehicle.tracking_m", "must be >= 0"),
+    (_with(vehicle="{overshoot_m: -0.1}"), "vehicle.overshoot_m", "must be >= 0"),
+    (_with(vehicle="{overshoot_m: lots}"), "vehicle.overshoot_m", "number"),
     (_with(vehicle="{steering: tank}"), "vehicle.steering", "must be one of skid, ackermann"),
     (_with(vehicle="{steering: ackermann, turn_radius_m: 0}"), "vehicle.turn_radius_m", "must be > 0"),
     (_with(planner="{heuristic: manhattan, connectivity: 8}"), "planner.heuristic", "over-estimates"),

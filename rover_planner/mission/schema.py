@@ -303,7 +303,7 @@ def parse_mission(text: str, source: str, base: Path | None = None) -> Mission:
     if planner.heuristic == "manhattan" and planner.connectivity == 8:
         raise p.fail("heuristic", "over-estimates on 8-connected grids; use octile or auto")
     v = r.sub("vehicle", {"radius_m", "speed_m_s", "accel_m_s2", "pivot_rate_deg_s", "pivot_angle_deg",
-                          "pivot_delay_s", "wp_radius_m", "tracking_m", "steering", "turn_radius_m"})
+                          "pivot_delay_s", "wp_radius_m", "tracking_m", "overshoot_m", "steering", "turn_radius_m"})
     vehicle = VehicleSettings(
         radius_m=v.number("radius_m", 0.0, lo=0.0),
         speed_m_s=v.number("speed_m_s", 2.0, positive=True),
@@ -313,6 +313,7 @@ def parse_mission(text: str, source: str, base: Path | None = None) -> Mission:
         pivot_delay_s=v.number("pivot_delay_s", 0.0, lo=0.0),
         wp_radius_m=v.number("wp_radius_m", positive=True) if v.has("wp_radius_m") else None,
         tracking_m=v.number("tracking_m", 0.3, lo=0.0),
+        overshoot_m=v.number("overshoot_m", lo=0.0) if v.data.get("overshoot_m", "auto") != "auto" else None,
         steering=v.text("steering", "skid", choices=STEERINGS),
         turn_radius_m=v.number("turn_radius_m", 0.9, positive=True),
     )

@@ -14,6 +14,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 ALGORITHMS = ("amended", "astar", "paper")
+# ArduPilot Rover SITL (rover-skid, default tuning) came to rest past a pivot waypoint by up to 0.26 m
+# at WP_SPEED 0.75 m/s, 0.40-0.44 m at 1.5 and 0.46-0.49 m at 3 (docs/ardupilot.md): the lag of its
+# position controller, a distance plus a time at speed. This bounds them all.
+STOP_OVERSHOOT_M = 0.25
+STOP_OVERSHOOT_S = 0.085
 STEERINGS = ("skid", "ackermann")
 
 
@@ -70,6 +75,10 @@ class VehicleSettings:
         tracking_m (float, 0.3): how far the vehicle may stray from the line it is told to follow;
             routes keep this much more clearance than `radius_m` where the map leaves room (ArduPilot
             Rover, skid or Ackermann, strayed up to about 0.3 m from the warehouse's legs at 1.5 m/s).
+        overshoot_m (float | None, None): how far past a waypoint where it stops (to pivot, or at the end)
+            the vehicle comes to rest; after a pivot it runs that far off the next leg for several metres
+            (driven_route.py keeps both clear). None: `STOP_OVERSHOOT_M` + `STOP_OVERSHOOT_S` x
+            `speed_m_s`, what ArduPilot Rover SITL (skid-steer, default tuning) did at worst.
         steering (str, "skid"): `skid` pivots on the spot (the pivot parameters apply); `ackermann` steers
             like a car and cannot: `amended` then plans over the car lattice (car_lattice.py), arcs of at
             least `turn_radius_m` and no turning on the spot, while `astar` and `paper` still plan pivot
@@ -85,8 +94,15 @@ class VehicleSettings:
     pivot_delay_s: float = 0.0
     wp_radius_m: float | None = None
     tracking_m: float = 0.3
+    overshoot_m: float | None = None
     steering: str = "skid"
     turn_radius_m: float = 0.9
+
+    def stop_overshoot_m(self) -> float:
+        """`overshoot_m`, or its default for `speed_m_s`."""
+        if self.overshoot_m is not None:
+            return self.overshoot_m
+        return STOP_OVERSHOOT_M + STOP_OVERSHOOT_S * self.speed_m_s
 
     def acceptance_radius_m(self, resolution: float) -> float:
         """WP_RADIUS: `wp_radius_m`, or half a cell of `resolution` (the bundled simulator's default too)."""

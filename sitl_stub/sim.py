@@ -390,13 +390,7 @@ class Simulator:
             return
         target = self._home_local if item.command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH else self._target(item)
         leg = Leg(self.leg_origin, target, self._stops_at(self.current, target))
-        pivoting = v.pivoting
-        done = step(v, leg, self.params, dt, self.speed_override)
-        if pivoting and not v.pivoting:
-            # Out of a pivot, the leg runs from where the rover came to rest, so the offset it rests at
-            # fades over the leg: ArduPilot corrects it as slowly (still most of it 8 m on).
-            self.leg_origin = (v.x, v.y)
-        if not done:
+        if not step(v, leg, self.params, dt, self.speed_override):
             return
         self.leg_origin = target
         if item.command == mavlink.MAV_CMD_NAV_WAYPOINT and not self.reached_wp:

@@ -82,23 +82,14 @@ def leg_progress(v: VehicleState, leg: Leg) -> tuple[float, float, float]:
 
 
 STOPPED_M_S = 0.1  # a leg that ends in a stop is done inside the radius only once this slow
-# ArduPilot Rover SITL (skid-steer, default tuning) came to rest past a waypoint where it stops by
-# 0.15 m + 0.085 s x its approach speed on average (docs/ardupilot.md): its position controller lags its
-# path. The stub brakes for a point that far past the target, so that it comes to rest where ArduPilot does.
-STOP_LAG_M = 0.15
-STOP_LAG_S = 0.085
 
 
 def reached(v: VehicleState, leg: Leg, radius: float) -> bool:
-    """Inside the acceptance radius (and slowed down, if the leg ends in a stop) having driven half the
-    leg at least, or past the finish line through the target.
-
-    ArduPilot (AR_WPNav) drives every leg however short: its S-curve target runs the leg, and a blend
-    into the next one ends a leg no sooner than half way through the turn; only then does WP_RADIUS count.
-    """
+    """Inside the acceptance radius (and slowed down, if the leg ends in a stop), or past the
+    finish line through the target."""
     along, length, _ = leg_progress(v, leg)
     inside = math.hypot(leg.target[0] - v.x, leg.target[1] - v.y) <= radius
-    return (inside and along >= length / 2 and (not leg.stop_at_target or v.speed <= STOPPED_M_S)) or along >= length
+    return (inside and (not leg.stop_at_target or v.speed <= STOPPED_M_S)) or along >= length
 
 
 def step(v: VehicleState, leg: Leg | None, p: Params, dt: float, speed_limit: float | None = None) -> bool:
@@ -154,10 +145,9 @@ def step(v: VehicleState, leg: Leg | None, p: Params, dt: float, speed_limit: fl
         cruise *= max(0.2, math.cos(math.radians(min(abs(error), 90.0))))
     remaining = math.hypot(tx - v.x, ty - v.y)
     if leg.stop_at_target:
-        # Brake so as to come to rest STOP_LAG past the target: v^2 = 2 a d, planned at 80% of the limit
-        # so the rate-limited speed can follow the curve down.
-        lag = STOP_LAG_M + STOP_LAG_S * p["WP_SPEED"]
-        cruise = min(cruise, math.sqrt(2.0 * 0.8 * accel * max(remaining + lag, 0.0)) + 0.02)
+        # Brake so as to arrive (nearly) stopped: v^2 = 2 a d, planned at 80% of the limit so the
+        # rate-limited speed can follow the curve down instead of lagging it past the target.
+        cruise = min(cruise, math.sqrt(2.0 * 0.8 * accel * max(remaining, 0.0)) + 0.02)
     if ackermann:
         # The path's curvature is at most 1 / TURN_RADIUS: the heading turns no faster than the step's
         # speed / TURN_RADIUS, none at all standing still (no pivots: WP_PIVOT_ANGLE means nothing).

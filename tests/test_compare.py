@@ -9,9 +9,7 @@ import sys
 import pytest
 from conftest import MISSIONS
 
-from rover_planner.mission.schema import load_mission
 from rover_planner.telemetry.log_reader import LogReader
-from sitl_stub.vehicle import STOP_LAG_M, STOP_LAG_S
 
 PAPER = [str(MISSIONS / f"paper_setup{i}.yaml") for i in (1, 2, 3)]
 FIELDS = ("plan_ms", "expanded", "length_m", "turns", "heading_change_deg", "travel_s", "pivot_s", "driven_m",
@@ -71,10 +69,7 @@ def test_with_the_true_world_known_nothing_is_replanned(tmp_path):
         # The drive plans from the way the rover faces (the table's first plan leaves that rotation free).
         plans = [json.loads(m.data) for ch, m in LogReader(tmp_path / f"paper_setup2-{row['algorithm']}.mcap")
                  .messages() if ch.topic == "/planner/events" and json.loads(m.data)["kind"] == "plan"]
-        # It drives the planned route, and past each waypoint it stops at (its turns and the goal) by the lag
-        # ArduPilot's position controller has, and the stub too.
-        past_m = (plans[0]["turns"] + 1) * (STOP_LAG_M + STOP_LAG_S * load_mission(PAPER[1]).vehicle.speed_m_s)
-        assert len(plans) == 1 and plans[0]["length_m"] - 0.3 <= row["driven_m"] <= plans[0]["length_m"] + past_m
+        assert len(plans) == 1 and row["driven_m"] == pytest.approx(plans[0]["length_m"], abs=0.3)
         # With nothing to discover, the drive takes the (simulated) time its plan predicted, to 5%.
         assert row["predicted_s"] == pytest.approx(plans[0]["predicted_travel_s"])
         assert 0.95 <= row["travel_vs_predicted"] <= 1.05, row

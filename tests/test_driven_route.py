@@ -18,7 +18,7 @@ from rover_planner.planning.amended_astar import AmendedAStar
 from rover_planner.planning.clearance import clearance
 from rover_planner.planning.driven_route import DriveModel, drivable_marks
 from rover_planner.planning.grid import GridMap
-from rover_planner.planning.planner import plan_route, planning_grid, turn_costs
+from rover_planner.planning.planner import plan_route, planning_grid, resolve_turn_cost_m, turn_costs
 from rover_planner.planning.route import turning_point_indices
 from rover_planner.planning.settings import PlannerSettings, VehicleSettings
 from sitl_stub.link import Link
@@ -73,12 +73,9 @@ def drive_in_stub(mission: Mission, cells: np.ndarray, marks: np.ndarray) -> tup
         link.close()
 
 
-def test_the_stub_drives_what_the_model_says():
-    """The soak's route south past a pillar jogs one cell (0.25 m = WP_RADIUS) and pivots beside it. The
-    stub once counted such a waypoint reached at once and cut from the jog's start into the pillar;
-    ArduPilot drives every leg (its S-curve target runs it), and so does the stub now. What it does do,
-    as ArduPilot does, is come to rest past a pivot waypoint and carry that offset on: the turning points
-    as they are take it into the pillar, which the model foresees, and the waypoints it re-chose drive clear."""
+def test_a_jog_shorter_than_wp_radius_is_driven_clear_by_the_stub():
+    """The soak's collision: south past a pillar, the turning points jog one cell (0.25 m = WP_RADIUS);
+    the stub counts the jog reached at once and cuts from its start to the next turn into the pillar."""
     mission = load_mission(str(WAREHOUSE))
     # The paper's cost and no tracking margin: the route the soak planned, hugging the pillar.
     mission = replace(mission, world=mission.grid, start=(89, 113), start_heading=180.0, goals=[(92, 74)],
@@ -88,17 +85,15 @@ def test_the_stub_drives_what_the_model_says():
     corners = turning_point_indices(plan.cells)
     legs = np.hypot(*np.diff(plan.cells[corners], axis=0).T) * mission.grid.resolution
     assert legs.min() <= mission.vehicle.wp_radius_m  # the jog is there
-    res = mission.grid.resolution
-    walk = drivable_marks(plan.cells, corners, np.array([len(plan.cells) - 1]), mission.grid.blocked, res,
-                          DriveModel.of(mission.vehicle, res))
-    assert walk.repaired > 0 and plan.drive.faults == 0
-    assert drive_in_stub(mission, plan.cells, corners) == (1, False)
+    assert (plan.drive.repaired, plan.drive.faults) == (1, 0)
+
+    assert drive_in_stub(mission, plan.cells, corners) == (1, False)  # the turning points: into the pillar
     assert drive_in_stub(mission, plan.cells, plan.marks) == (0, True)
 
 
 @given(st.lists(st.tuples(st.integers(0, 13), st.integers(0, 13)), max_size=30),
        st.sampled_from([4, 8]), st.sampled_from([0.5, 1.0, 1.5]))
-def test_every_leg_drives_clear_and_goals_stay(obstacles, connectivity, wp_radius_cells):
+def test_every_leg_is_longer_than_wp_radius_and_goals_stay(obstacles, connectivity, wp_radius_cells):
     blocked = np.zeros((14, 14), dtype=bool)
     for x, y in obstacles:
         blocked[y, x] = True
@@ -118,10 +113,13 @@ def test_every_leg_drives_clear_and_goals_stay(obstacles, connectivity, wp_radiu
     assert all(g in on_route for g in goals) and on_route[-1] == goals[-1]
     if plan.drive.faults:
         return
-    # Nothing reported: every leg clears the obstacles by the radius (by the sampling oracle, within its
-    # spacing), however short.
+    # Nothing reported: every leg but one ending the route within WP_RADIUS is long enough to be driven,
+    # and each clears the obstacles by the radius (by the sampling oracle, within its spacing).
+    legs = np.hypot(*np.diff(points, axis=0).T)
+    wp_radius = DriveModel.of(vehicle, res).wp_radius_m
+    assert (legs[:-1] > wp_radius).all()
     for a, b in itertools.pairwise(points):
-        if blocked.any():
+        if blocked.any() and np.hypot(*(b - a)) > wp_radius:  # (a last leg inside WP_RADIUS is not driven)
             sampled, spacing = sampled_clearance(np.array([a, b]), blocked, res)
             assert sampled >= vehicle.radius_m - spacing - 1e-9
 
@@ -136,13 +134,31 @@ def test_plain_turning_points_when_nothing_is_cut():
 
 
 def test_a_stretch_no_waypoints_drive_clear_is_searched_again():
-    """East along a bay-1 aisle, then north up the cross aisle past the bay-2 rack ends: pivoting into the
-    cross aisle, the rover comes to rest past the corner (vehicle.overshoot_m) and carries that east into
-    the rack ends, and no choice of the route's own cells avoids it. The planner closes that stretch,
-    searches again, and the new route drives clear in the model and in the stub."""
+    """Beside the warehouse pillar at (86, 58), the searched route's jog cannot be driven clear by any
+    choice of its own cells; the planner closes that stretch, searches again, and the stub drives it."""
     mission = load_mission(str(WAREHOUSE))
-    start, goal, heading = (60, 42), (90, 75), 90.0
-    mission = replace(mission, world=mission.grid, start=start, start_heading=heading, goals=[goal])
+    start, goal = (88, 55), (70, 57)
+    mission = replace(mission, world=mission.grid, start=start, start_heading=0.0, goals=[goal])
+    res, vehicle = mission.grid.resolution, mission.vehicle
+    turn_cells = resolve_turn_cost_m(mission.planner, vehicle) / res
+    first, _ = AmendedAStar(planning_grid(mission.grid, vehicle.radius_m), 4, turn_cells).plan_tour(start, [goal], 0.0)
+    as_searched = drivable_marks(first.cells, turning_point_indices(first.cells), np.array([len(first.cells) - 1]),
+                                 mission.grid.blocked, res, DriveModel.of(vehicle, res))
+    assert as_searched.faults > 0 and as_searched.intrusion_m > 0.05
+    plan = plan_route(mission.grid, start, [goal], 0.0, mission.planner, vehicle)
+    assert plan.drive.faults == 0
+    assert drive_in_stub(mission, plan.cells, plan.marks) == (0, True)
+
+
+def test_a_pivot_carried_into_a_pillar_is_searched_again():
+    """West along a bay-2 aisle, then north up the cross aisle past the pillar at (86, 58): for an ArduPilot
+    rover (vehicle.overshoot_m auto) that pivots into the cross aisle, comes to rest past the corner and
+    carries that west into the pillar, no choice of the route's own cells drives clear. The planner closes
+    that stretch, searches again, and the new route drives clear in the model and in the stub."""
+    mission = load_mission(str(WAREHOUSE))
+    start, goal, heading = (120, 42), (89, 62), 270.0
+    mission = replace(mission, world=mission.grid, start=start, start_heading=heading, goals=[goal],
+                      vehicle=replace(mission.vehicle, overshoot_m=None))  # ArduPilot's
     res, vehicle = mission.grid.resolution, mission.vehicle
     turns = turn_costs(mission.planner, vehicle, res)
     first, _ = AmendedAStar(planning_grid(mission.grid, vehicle.radius_m), 4, turns).plan_tour(start, [goal], heading)
@@ -176,10 +192,10 @@ def test_a_pivots_overshoot_is_carried_past_the_next_waypoint():
 
 def test_the_overshoot_is_the_missions_or_ardupilots_at_its_speed(tmp_path):
     text = WAREHOUSE.read_text()
-    assert "overshoot_m" not in text  # the bundled mission leaves it to the default
-    auto = load_mission(str(WAREHOUSE)).vehicle
-    assert DriveModel.of(auto, 0.25).overshoot_m == pytest.approx(0.25 + 0.085 * auto.speed_m_s)
-    for value, expected in (("auto", 0.25 + 0.085 * auto.speed_m_s), ("0.1", 0.1), ("0", 0.0)):
+    assert "overshoot_m" not in text  # the bundled mission leaves it to the default: the simulator's
+    vehicle = load_mission(str(WAREHOUSE)).vehicle
+    assert DriveModel.of(vehicle, 0.25).overshoot_m == 0.0
+    for value, expected in (("auto", 0.25 + 0.085 * vehicle.speed_m_s), ("0.1", 0.1), ("0", 0.0)):
         path = tmp_path / f"w-{value}.yaml"
         path.write_text(text.replace("vehicle: {", f"vehicle: {{overshoot_m: {value}, "))
         assert DriveModel.of(load_mission(str(path)).vehicle, 0.25).overshoot_m == pytest.approx(expected)

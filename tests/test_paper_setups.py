@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import itertools
-from dataclasses import replace
 
 import pytest
 from conftest import MISSIONS
@@ -58,10 +57,7 @@ def test_world_holds_obstacles_the_planner_does_not_know() -> None:
 
 def test_waypoints_are_turning_points_and_goals() -> None:
     mission = load_mission(MISSIONS / "warehouse.yaml")
-    # A rover that stops dead on its pivot waypoints: nothing to re-choose for its overshoot.
-    mission = replace(mission, vehicle=replace(mission.vehicle, overshoot_m=0.0))
     plan = plan_mission(mission)
-    assert plan.drive.repaired == 0
     xy = [(w.x, w.y) for w in plan.waypoints]
     assert set(mission.goals) <= set(xy) and xy[0] == mission.start
     # Every heading change is at a waypoint, so between waypoints the rover drives straight.

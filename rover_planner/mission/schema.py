@@ -313,7 +313,7 @@ def parse_mission(text: str, source: str, base: Path | None = None) -> Mission:
         pivot_delay_s=v.number("pivot_delay_s", 0.0, lo=0.0),
         wp_radius_m=v.number("wp_radius_m", positive=True) if v.has("wp_radius_m") else None,
         tracking_m=v.number("tracking_m", 0.3, lo=0.0),
-        overshoot_m=v.number("overshoot_m", lo=0.0) if v.data.get("overshoot_m", "auto") != "auto" else None,
+        overshoot_m=None if v.data.get("overshoot_m") == "auto" else v.number("overshoot_m", 0.0, lo=0.0),
         steering=v.text("steering", "skid", choices=STEERINGS),
         turn_radius_m=v.number("turn_radius_m", 0.9, positive=True),
     )

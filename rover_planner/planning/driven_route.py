@@ -1,28 +1,38 @@
 """The route as the vehicle drives it, and waypoints chosen so that what it drives stays clear.
 
-ArduPilot Rover (and the bundled stub) drives every leg, however short: its S-curve target runs the
-leg, and WP_RADIUS only lets it leave a leg early for the next, no sooner than half way along it.
-Before a turn sharper than WP_PIVOT_ANGLE it stops at the waypoint and pivots; at a gentler turn it
-leaves for the next leg within WP_RADIUS, cutting the corner inside the triangle of where it turned
-off, the waypoint and where it is back on the next leg (and a little outside it: CORNER_SLACK).
+ArduPilot Rover (and the bundled stub) counts a waypoint reached inside WP_RADIUS. Before a turn
+sharper than WP_PIVOT_ANGLE it stops at the waypoint and pivots; at a gentler turn it leaves for
+the next leg as soon as it is within WP_RADIUS, cutting the corner inside the triangle of where it
+turned off, the waypoint and where it is back on the next leg (and a little outside it:
+CORNER_SLACK). A waypoint within WP_RADIUS of where the rover stands is passed over at once, and
+the rover heads for the next one from where it is. So the route's cells all clearing the
+obstacles is not enough: a one-cell jog shorter than WP_RADIUS beside a pillar is skipped, and
+the rover cuts from the jog's start to the next turn past the pillar.
 
 A pivot does not happen exactly on the waypoint: the rover comes to rest a little past it
 (ArduPilot Rover SITL, skid-steer: 0.2-0.5 m, more the faster it came), turns there, and carries
 that offset sideways onto the next leg, back on its line only several metres on (its position
 controller is slow to correct it). So at a pivot the model sweeps the overshoot and the road ahead
-offset by it for PIVOT_CARRY_M, across a gentler waypoint too; and the last leg past its end. So the
-route's cells all clearing the obstacles is not enough: a pivot beside a rack's end carries the
-rover into it.
+offset by it for PIVOT_CARRY_M, across a gentler waypoint too; and the last leg past its end.
 
-`drivable_marks` walks the turning points with that model. Where what the rover sweeps on a leg
-comes within its radius of an obstacle, it chooses other cells of the same route as waypoints near
-the fault: the least intrusion, then the fewest waypoints, then the shortest drive, by a small
-dynamic programme over those cells. The cells of the route, and so its length and the searched
-optimum, are unchanged; only which of them are uploaded differs. Where no choice drives clear, the
-planner closes that stretch and searches again (planner.REROUTES).
+`drivable_marks` walks the turning points with that model. Where a leg is too short to be driven
+or what the rover sweeps on it comes within its radius of an obstacle, it chooses other cells of
+the same route as waypoints near the fault: the least intrusion, then the fewest waypoints, then
+the shortest drive, by a small dynamic programme over those cells (every leg longer than
+WP_RADIUS). The cells of the route, and so its length and the searched optimum, are unchanged;
+only which of them are uploaded differs. Where no choice drives clear, the planner closes that
+stretch and searches again (planner.REROUTES).
 
-Example (1 m cells: east along a wall, a pivot at (3, 0) and north past a block at (4, 2)):
+Example (1 m cells, WP_RADIUS 1.5 m: the one-cell jog at x 2 -> 3 cannot be driven):
     >>> import numpy as np
+    >>> cells = np.array([[0, 0], [1, 0], [2, 0], [2, 1], [3, 1], [4, 1], [5, 1], [6, 1]])
+    >>> blocked = np.zeros((4, 8), dtype=bool)
+    >>> model = DriveModel(radius_m=0.3, wp_radius_m=1.5, pivot_angle_deg=60.0, rejoin_m=3.0)
+    >>> fix = drivable_marks(cells, np.array([0, 2, 3, 7]), np.array([7]), blocked, 1.0, model)
+    >>> fix.marks.tolist(), fix.repaired, fix.faults, fix.intrusion_m
+    ([0, 3, 7], 1, 0, 0.0)
+
+Example (east along a wall, a pivot at (3, 0) and north past a block at (4, 2)):
     >>> cells = np.array([[0, 0], [1, 0], [2, 0], [3, 0], [3, 1], [3, 2], [3, 3], [3, 4]])
     >>> blocked = np.zeros((5, 6), dtype=bool)
     >>> blocked[1:, :3] = blocked[2, 4] = True
@@ -94,22 +104,25 @@ class DrivableMarks:
     marks: np.ndarray
     repaired: int
     faulty: list[tuple[int, int]]  # legs left not clear, as (from, to) route indices
-    intrusion_m: float  # how far the deepest one comes inside the radius
+    intrusion_m: float  # the deepest one comes inside the radius (inf: a waypoint passed over)
 
     @property
     def faults(self) -> int:
         return len(self.faulty)
 
     def figures(self) -> dict[str, float | int | None]:
-        """For logs and JSON: legs_mended, legs_not_clear and intrusion_m."""
-        return {"legs_mended": self.repaired, "legs_not_clear": self.faults, "intrusion_m": self.intrusion_m}
+        """For logs and JSON: legs_mended, legs_not_clear and intrusion_m (None: a waypoint passed over)."""
+        return {"legs_mended": self.repaired, "legs_not_clear": self.faults,
+                "intrusion_m": None if math.isinf(self.intrusion_m) else self.intrusion_m}
 
     def warning(self) -> str:
         """The faults left, in words ('' if none)."""
         if not self.faults:
             return ""
+        depth = "one to a waypoint it passes over" if math.isinf(self.intrusion_m) else \
+            f"{self.intrusion_m * 100:.0f} cm inside the radius at worst"
         return (f"{self.faults} leg(s) come within vehicle.radius_m of an obstacle as the vehicle drives them "
-                f"({self.intrusion_m * 100:.0f} cm inside the radius at worst)")
+                f"({depth})")
 
 
 @njit(cache=True)
@@ -133,13 +146,14 @@ def _intrusion(points: np.ndarray, earlier: int, before: int, at: int, to: int, 
     (-1: it starts at `at`, stopped) and before that from `earlier`, comes inside its radius of an
     obstacle: the leg (past its end by `overshoot_m` if it is the last); the corner it cuts at `at`
     with CORNER_SLACK; after a pivot at `at`, or at `before` within PIVOT_CARRY_M, the overshoot and
-    the leg offset by it. Infinite when the rover goes straight on at `at` and not `through` (in this
-    model such a waypoint would only cut the carry short; the rover drives on as if it were not
-    there)."""
+    the leg offset by it. Infinite when `to` is too near to be driven to (unless it is the last node:
+    the route's end, reached already), or when the rover goes straight on at `at` and not `through`
+    (in this model such a waypoint would only cut the carry short; the rover drives on as if it
+    were not there)."""
     last = to == len(points) - 1
     ox, oy, out_len = _unit(points, at, to)
-    if out_len <= _EPS:
-        return 0.0
+    if out_len <= wp_radius:
+        return 0.0 if last else math.inf
     px, py = points[at, 0], points[at, 1]
     past = overshoot_m if last else 0.0
     ex, ey = points[to, 0] + ox * past, points[to, 1] + oy * past
@@ -167,7 +181,7 @@ def _intrusion(points: np.ndarray, earlier: int, before: int, at: int, to: int, 
         shape[0, 0], shape[0, 1], shape[1, 0], shape[1, 1] = px, py, ex, ey
     gap = radius - shape_clearance(shape, blocked, res, radius)
     if 1e-6 <= turn <= pivot_deg:  # not a pivot: the corner is cut
-        off, on = min(wp_radius, back_len / 2), min(rejoin_m, out_len)
+        off, on = min(wp_radius, back_len), min(rejoin_m, out_len)
         corner = np.empty((3, 2))
         corner[0, 0], corner[0, 1] = px - ix * off, py - iy * off
         corner[1, 0], corner[1, 1] = px, py
@@ -197,7 +211,8 @@ def _choose(points: np.ndarray, nodes: np.ndarray, mandatory: np.ndarray, earlie
     """From nodes[0] to nodes[-1] through some of `nodes` (increasing), having come from `before` and
     `earlier`: the least intrusion (the worst leg's), then the fewest waypoints, then the shortest
     drive; no `mandatory` node passed over, and none but those a waypoint on a straight line.
-    Returns, for each node, the index in `nodes` of the one before it (-1: none) and the worst intrusion."""
+    Returns, for each node, the index in `nodes` of the one before it (-1: none; -2 for the last:
+    not reachable at all) and the worst intrusion."""
     m = len(nodes)
     worst = np.full(m, math.inf)
     count = np.zeros(m, dtype=np.int64)
@@ -249,13 +264,15 @@ class _Walk:
         """intrusion() of each leg along `nodes` (0 for the first node)."""
         return _intrusions(self.points, np.array(nodes, dtype=np.int64), self.blocked, *self.params)
 
-    def choose(self, out: list[int], lo_at: int, hi: int, near: list[int]) -> tuple[list[int], float]:
-        """Waypoints from node out[lo_at] to node `hi` among `near` (see _choose), and their worst intrusion."""
+    def choose(self, out: list[int], lo_at: int, hi: int, near: list[int]) -> tuple[list[int], float] | None:
+        """Waypoints from node out[lo_at] to node `hi` among `near` (see _choose); None when none can be driven."""
         lo = out[lo_at]
         nodes = np.array(sorted({lo, hi} | {n for n in near if lo < n < hi} | {n for n in self.mandatory
                                                                                  if lo < n < hi}), dtype=np.int64)
         mandatory = np.array([n in self.mandatory for n in nodes.tolist()], dtype=np.bool_)
         came, worst = _choose(self.points, nodes, mandatory, *_behind(out, lo_at), self.blocked, *self.params)
+        if came[-1] == -2:
+            return None
         path, t = [], len(nodes) - 1
         while t > 0:
             path.append(int(nodes[t]))
@@ -300,7 +317,7 @@ def drivable_marks(
             k += 1
             continue
         # Re-choose the waypoints around the fault, wider and wider until one drives clear; if none
-        # does, the least intrusion found.
+        # does, the least intrusion found (the original waypoint if nothing near can be driven at all).
         found: tuple[float, int, list[int], int] | None = None
         tried = set()
         for back, ahead in WIDENINGS:
@@ -312,11 +329,14 @@ def drivable_marks(
             around = [out[lo_at], *out[lo_at + 1 :], *targets[k : hi_k + 1]]
             near = [n + d for n in around for d in range(-WINDOW_CELLS, WINDOW_CELLS + 1) if n + d >= 1]
             chosen = walk.choose(out, lo_at, targets[hi_k], near)
-            if found is None or chosen[1] < found[0]:
+            if chosen is not None and (found is None or chosen[1] < found[0]):
                 found = (chosen[1], lo_at, chosen[0], hi_k)
                 if chosen[1] == 0.0:
                     break
-        assert found is not None  # the first window has no goal behind it and always a choice: the leg itself
+        if found is None:
+            out.append(targets[k])  # nothing near can be driven at all: the vehicle will pass over it
+            k += 1
+            continue
         _, lo_at, path, hi_k = found
         out = out[: lo_at + 1] + path
         k = hi_k + 1

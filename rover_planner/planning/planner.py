@@ -76,12 +76,10 @@ def warm_up() -> None:
         AmendedAStar(free, connectivity, 1.0, replanning=True).plan((0, 0), (2, 2))
     CarLattice(free, 1.0, 0.0).plan_tour((0, 0), [(2, 2), (0, 2)])
     free_region_size(free, (0, 0), False)
-    # The waypoint mending's kernels too (a pivot's overshoot carried towards a block, cut corners):
-    # compiled at the first replan that needs them, they would cost seconds while the rover drives on.
-    walled = np.zeros((3, 3), dtype=bool)
-    walled[2, 2] = True
-    jog = np.array([[0, 0], [1, 0], [1, 1], [1, 2], [0, 2]])
-    drivable_marks(jog, np.arange(5), np.array([4]), walled, 1.0, DriveModel(0.3, 0.5, 30.0, 1.0, 0.4))
+    # The waypoint mending's kernels too (a jog shorter than WP_RADIUS, a cut corner): compiled at the
+    # first replan that needs them, they would cost seconds while the rover drives on.
+    jog = np.array([[0, 0], [1, 0], [1, 1], [2, 1], [2, 2]])
+    drivable_marks(jog, np.arange(5), np.array([4]), free, 1.0, DriveModel(0.1, 1.2, 30.0, 1.0))
     predict_arrivals(jog.astype(float), 0.0, PivotModel(1.0, 1.0, 60.0, 60.0, 0.0))
 
 
@@ -202,9 +200,10 @@ def plan_route(
     route, prims, expanded, heuristic = _search(blocked, margin, grid, start, goals, start_heading, settings, vehicle,
                                                 turns, turn_cells, limits)
     drive = _drivable(route, prims, table, goals, grid, model, start_m)
-    # A leg no choice of the route's waypoints drives clear (a pivot beside a rack's end, a corner too
-    # tight to be cut): search again with that stretch of route closed, and keep
-    # the new route if the vehicle drives it with fewer faults.
+    # A leg no choice of the route's waypoints drives clear (a one-cell jog beside a pillar, too short
+    # to be driven, too tight to be cut; a pivot whose overshoot is carried into a rack's end): search
+    # again with that stretch of route closed, and keep the new route if the vehicle drives it with
+    # fewer faults.
     for _ in range(REROUTES):
         if not drive.faults:
             break

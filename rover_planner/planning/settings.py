@@ -75,10 +75,11 @@ class VehicleSettings:
         tracking_m (float, 0.3): how far the vehicle may stray from the line it is told to follow;
             routes keep this much more clearance than `radius_m` where the map leaves room (ArduPilot
             Rover, skid or Ackermann, strayed up to about 0.3 m from the warehouse's legs at 1.5 m/s).
-        overshoot_m (float | None, None): how far past a waypoint where it stops (to pivot, or at the end)
+        overshoot_m (float | None, 0.0): how far past a waypoint where it stops (to pivot, or at the end)
             the vehicle comes to rest; after a pivot it runs that far off the next leg for several metres
-            (driven_route.py keeps both clear). None: `STOP_OVERSHOOT_M` + `STOP_OVERSHOOT_S` x
-            `speed_m_s`, what ArduPilot Rover SITL (skid-steer, default tuning) did at worst.
+            (driven_route.py keeps both clear). 0: it stops on the waypoint, as the bundled simulator
+            does. None (`auto` in a mission): `STOP_OVERSHOOT_M` + `STOP_OVERSHOOT_S` x `speed_m_s`, what
+            ArduPilot Rover SITL (skid-steer, default tuning) did at worst.
         steering (str, "skid"): `skid` pivots on the spot (the pivot parameters apply); `ackermann` steers
             like a car and cannot: `amended` then plans over the car lattice (car_lattice.py), arcs of at
             least `turn_radius_m` and no turning on the spot, while `astar` and `paper` still plan pivot
@@ -94,7 +95,7 @@ class VehicleSettings:
     pivot_delay_s: float = 0.0
     wp_radius_m: float | None = None
     tracking_m: float = 0.3
-    overshoot_m: float | None = None
+    overshoot_m: float | None = 0.0
     steering: str = "skid"
     turn_radius_m: float = 0.9
 

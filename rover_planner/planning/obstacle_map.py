@@ -16,7 +16,10 @@ Example:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 UNKNOWN = 65535
 _INSIDE_M = 0.01  # a reading is the obstacle's surface: look 1 cm beyond it, into the obstacle
@@ -25,12 +28,25 @@ _INSIDE_M = 0.01  # a reading is the obstacle's surface: look 1 cm beyond it, in
 def obstacle_points(x: float, y: float, heading: float, distances_cm: np.ndarray, increment_deg: float,
                     angle_offset_deg: float, min_cm: int, max_cm: int, body_frame: bool) -> np.ndarray:
     """(N, 2) points, metres east/north of the map corner, of the obstacles a report saw."""
-    d = np.asarray(distances_cm, dtype=float)
-    angles = angle_offset_deg + np.arange(len(d)) * increment_deg + (heading if body_frame else 0.0)
-    real = (d != UNKNOWN) & (d <= max_cm) & (d >= min_cm)
-    r = d[real] / 100.0 + _INSIDE_M
-    a = np.radians(angles[real])
-    return np.stack([x + r * np.sin(a), y + r * np.cos(a)], axis=1)
+    return _obstacle_points(float(x), float(y), float(heading) if body_frame else 0.0,
+                            np.asarray(distances_cm, dtype=np.float64), float(increment_deg), float(angle_offset_deg),
+                            float(min_cm), float(max_cm))
+
+
+# Compiled, as are the two below: each runs on every lidar report (10 Hz), and over numpy arrays of a
+# few dozen sectors their dozens of small operations cost most of the planner's time per report.
+@njit(cache=True)
+def _obstacle_points(x: float, y: float, heading: float, d: np.ndarray, increment_deg: float,
+                     angle_offset_deg: float, min_cm: float, max_cm: float) -> np.ndarray:
+    out = np.empty((len(d), 2))
+    n = 0
+    for i in range(len(d)):
+        if d[i] != UNKNOWN and min_cm <= d[i] <= max_cm:
+            r = d[i] / 100.0 + _INSIDE_M
+            a = math.radians(angle_offset_deg + i * increment_deg + heading)
+            out[n, 0], out[n, 1] = x + r * math.sin(a), y + r * math.cos(a)
+            n += 1
+    return out[:n].copy()
 
 
 def off_known(points: np.ndarray, blocked: np.ndarray, resolution: float, tolerance_m: float) -> np.ndarray:
@@ -42,26 +58,45 @@ def off_known(points: np.ndarray, blocked: np.ndarray, resolution: float, tolera
     >>> off_known(np.array([[1.98, 1.5], [1.5, 1.5]]), b, 1.0, 0.05).tolist()
     [False, True]
     """
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+    return _off_known(pts, np.asarray(blocked, dtype=np.bool_), float(resolution), float(tolerance_m))
+
+
+@njit(cache=True)
+def _off_known(pts: np.ndarray, blocked: np.ndarray, resolution: float, tolerance_m: float) -> np.ndarray:
     h, w = blocked.shape
-    cx = np.floor(pts[:, 0] / resolution).astype(np.int64)
-    cy = np.floor(pts[:, 1] / resolution).astype(np.int64)
-    near = np.zeros(len(pts), dtype=bool)
-    for dx in (-1, 0, 1):
-        for dy in (-1, 0, 1):
-            x, y = cx + dx, cy + dy
-            ok = (x >= 0) & (y >= 0) & (x < w) & (y < h)
-            hit = np.zeros(len(pts), dtype=bool)
-            hit[ok] = blocked[y[ok], x[ok]]
-            ex = np.maximum(np.maximum(x * resolution - pts[:, 0], pts[:, 0] - (x + 1) * resolution), 0.0)
-            ey = np.maximum(np.maximum(y * resolution - pts[:, 1], pts[:, 1] - (y + 1) * resolution), 0.0)
-            near |= hit & (np.hypot(ex, ey) <= tolerance_m)
-    return ~near
+    out = np.ones(len(pts), dtype=np.bool_)
+    for i in range(len(pts)):
+        px, py = pts[i, 0], pts[i, 1]
+        cx, cy = math.floor(px / resolution), math.floor(py / resolution)
+        for x in range(cx - 1, cx + 2):
+            for y in range(cy - 1, cy + 2):
+                if 0 <= x < w and 0 <= y < h and blocked[y, x]:
+                    # distance from the point to the cell's square
+                    ex = max(max(x * resolution - px, px - (x + 1) * resolution), 0.0)
+                    ey = max(max(y * resolution - py, py - (y + 1) * resolution), 0.0)
+                    if math.hypot(ex, ey) <= tolerance_m:
+                        out[i] = False
+    return out
 
 
 def cells_hit(points: np.ndarray, resolution: float, shape: tuple[int, int]) -> np.ndarray:
-    """The distinct (x, y) cells of a (height, width) map that `points` fall in."""
-    h, w = shape
-    cells = np.floor(np.asarray(points).reshape(-1, 2) / resolution).astype(np.int64)
-    inside = (cells[:, 0] >= 0) & (cells[:, 1] >= 0) & (cells[:, 0] < w) & (cells[:, 1] < h)
-    return np.unique(cells[inside], axis=0)
+    """The distinct (x, y) cells of a (height, width) map that `points` fall in, in order of x, then y."""
+    pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+    return _cells_hit(pts, float(resolution), int(shape[0]), int(shape[1]))
+
+
+@njit(cache=True)
+def _cells_hit(pts: np.ndarray, resolution: float, h: int, w: int) -> np.ndarray:
+    keys = np.empty(len(pts), dtype=np.int64)  # one a cell, ordered as (x, y) rows are
+    n = 0
+    for i in range(len(pts)):
+        cx, cy = math.floor(pts[i, 0] / resolution), math.floor(pts[i, 1] / resolution)
+        if 0 <= cx < w and 0 <= cy < h:
+            keys[n] = cx * h + cy
+            n += 1
+    keys = np.unique(keys[:n])
+    out = np.empty((len(keys), 2), dtype=np.int64)
+    for i in range(len(keys)):
+        out[i, 0], out[i, 1] = keys[i] // h, keys[i] % h
+    return out

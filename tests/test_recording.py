@@ -21,10 +21,12 @@ import jsonschema
 import pytest
 from conftest import MISSIONS
 from mcap.reader import make_reader
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl_harness import event_kinds
 
 from rover_planner.mavlink.mavlink_json import message_json
+from rover_planner.mavlink.vehicle_commands import connect
 from rover_planner.operations.sitl_process import SitlProcess
 from rover_planner.telemetry.foxglove_messages import FOXGLOVE_SCHEMAS
 from rover_planner.telemetry.log_reader import LogReader, from_vehicle, is_raw
@@ -291,6 +293,35 @@ def test_recorder_reaches_the_disk_within_a_second(tmp_path):
     done = LogReader(path)
     assert len(list(done.messages())) == 1 and done.complete
 
+
+
+def test_an_attached_link_is_written_when_idle_in_order_with_its_times(tmp_path):
+    # Behind a lock-stepped vehicle the recording waits for the link to be idle (the vehicle computing its
+    # next window): held meanwhile, then written as it came, at the times it came.
+    path = tmp_path / "held.mcap"
+    rec = Recorder(path)
+    conn = connect("udpin:127.0.0.1:0")
+    port = conn.port.getsockname()[1]
+    vehicle = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, dialect="ardupilotmega")
+    try:
+        rec.attach(conn, "vehicle", "udpin:127.0.0.1:0")
+        for seq in range(3):
+            vehicle.mav.mission_item_reached_send(seq)
+        got = [conn.recv_match(type="MISSION_ITEM_REACHED", blocking=True, timeout=5) for _ in range(3)]
+        assert [m.seq for m in got] == [0, 1, 2] and rec.messages == 0  # nothing idle yet: all held
+        before = time.time_ns()
+        assert conn.recv_match(blocking=True, timeout=0.2) is None  # idle: written
+        assert rec.messages == 6
+        rec.publish("/planner/events", {"kind": "plan"})  # held, then written by close
+    finally:
+        rec.close()
+        conn.close()
+        vehicle.close()
+    records = _records(path)
+    decoded = [(c.topic, m) for c, m in records if c.topic != "/mavlink/raw"]
+    assert [t for t, _ in decoded] == ["/mavlink/MISSION_ITEM_REACHED"] * 3 + ["/planner/events"]
+    assert [json.loads(m.data)["seq"] for _, m in decoded[:3]] == [0, 1, 2]
+    assert all(m.log_time < before for _, m in decoded[:3]) and decoded[3][1].log_time >= before
 
 
 def test_tlog_export_and_import_from_the_command_line(recorded_run, tmp_path):

@@ -51,10 +51,10 @@ def vehicle_link(url: str, gcs_sysid: int, wait_s: float, rec: Recorder | None,
     conn = connect(url, gcs_sysid)
     if signing_key is not None:
         sign_connection(conn, signing_key)
-    if rec is not None:
-        rec.attach(conn, "vehicle", url)
     if lockstep:
         LockStep(conn)
+    if rec is not None:
+        rec.attach(conn, "vehicle", url)  # after the LockStep: each grant goes out before the recording is written
     status_watch(conn)  # before the first HEARTBEAT: what the vehicle says of itself, from its first word
     try:
         vehicle = wait_vehicle(conn, wait_s)

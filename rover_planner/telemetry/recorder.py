@@ -8,7 +8,12 @@ since the Unix epoch; the MCAP `sequence` is the frame's MAVLink seq):
 - raw, the exact bytes (base64 in JSON), on `/mavlink/raw`, one channel per link and
   direction, so a replay can re-send them bit for bit.
 
-Other topics (Foxglove messages, planner events) go through `publish`. A background
+Other topics (Foxglove messages, planner events) go through `publish`. On a link given
+to `attach`, frames and messages are encoded and written when the link has nothing to
+read (pymavlink's idle hooks), in the order they came and with the times they came at:
+behind a lock-stepped vehicle that is while it runs its next window, so the recording
+is off the exchange's critical path (about a third of the planner's time per window).
+Elsewhere, and after PENDING_MAX held, they are written at once. A background
 thread closes the current chunk and flushes it to disk at least every `flush_s`, so a
 process killed with SIGKILL leaves a file readable up to the last second; `close()`
 writes the summary and index. A write error mid-run is reported once through `warn`
@@ -43,6 +48,7 @@ import shutil
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -64,6 +70,7 @@ from rover_planner.telemetry.log_topics import EVENTS_SCHEMA, EVENTS_TOPIC, RAW_
 
 MIN_FREE_BYTES = 16 * 2**20
 DEFAULT_MAX_BYTES = 1024 * 2**20  # per part of a log (--log-max-mb)
+PENDING_MAX = 256  # frames and messages held for an idle moment of an attached link, at most
 _RAW_JSON_SCHEMA = {
     "$schema": "https://json-schema.org/draft/2020-12/schema", "title": RAW_SCHEMA,
     "description": "One MAVLink frame exactly as it crossed the link (header, payload, CRC, signature).",
@@ -128,6 +135,8 @@ class Recorder:
         self._parsers: dict[str, Any] = {}
         self._dirty = False
         self._autopilot_version = False
+        self._pending: deque[Callable[[], None]] = deque()  # writes held until a link is idle
+        self._deferred = False  # a link's idle hook drains them
         self._closed = threading.Event()
         self._flusher = threading.Thread(target=self._flush_loop, args=(flush_s,), name="mcap-flush", daemon=True)
         self._flusher.start()
@@ -160,8 +169,12 @@ class Recorder:
         self._links[name] = {"link": name, "url": url, "local": local, "remote": remote}
 
     def attach(self, conn: Any, name: str, url: str, *, local: str = "planner", remote: str = "vehicle") -> None:
-        """Record everything a pymavlink connection receives (message hook) and writes (its write)."""
+        """Record everything a pymavlink connection receives (message hook) and writes (its write), written
+        out when it has nothing to read (its idle hooks: attach after a LockStep, so that the grant goes
+        out first and the vehicle runs while we write)."""
         self.add_link(name, url, local=local, remote=remote)
+        conn.idle_hooks.append(lambda _conn: self.drain())
+        self._deferred = True
 
         def received(_conn: Any, msg: Any) -> None:
             if msg.get_type() != "BAD_DATA":
@@ -182,27 +195,43 @@ class Recorder:
         if self.failed or self._closed.is_set():
             return
         t = time.time_ns() if t_ns is None else t_ns
-        msgs = [msg] if msg is not None else self._parse(link, direction, data)
+        self._hold(lambda: self._write_frames(link, direction, data, msg, t))
+
+    def _write_frames(self, link: str, direction: str, data: bytes, msg: Any | None, t: int) -> None:
+        for m in [msg] if msg is not None else self._parse(link, direction, data):
+            buf = m.get_msgbuf()
+            seq = m.get_seq()
+            raw = self._raw_channel(link, direction)
+            self._writer.add_message(raw, t, b'{"data":"' + base64.b64encode(buf) + b'"}', t, seq)
+            decoded = self._decoded_channel(link, direction, m)
+            self._writer.add_message(decoded, t, message_json(m), t, seq)
+            self.messages += 2
+            if m.get_msgId() == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION and not self._autopilot_version:
+                self._autopilot_version = True
+                self._add_metadata("autopilot_version", {
+                    "sysid": str(m.get_srcSystem()), "link": link, **{
+                        k: str(v) for k, v in json.loads(message_json(m)).items()}})
+
+    def _hold(self, write: Callable[[], None]) -> None:
+        """`write` now, or (an attached link's idle hook drains them) when the link is idle."""
+        self._pending.append(write)
+        if not self._deferred or len(self._pending) >= PENDING_MAX:
+            self.drain()
+
+    def drain(self) -> None:
+        """Write what is held, in order."""
+        if not self._pending:
+            return
         with self._lock:
-            if self._closed.is_set():  # closed while we parsed: the file is finished
-                return
-            try:
-                for m in msgs:
-                    buf = m.get_msgbuf()
-                    seq = m.get_seq()
-                    raw = self._raw_channel(link, direction)
-                    self._writer.add_message(raw, t, b'{"data":"' + base64.b64encode(buf) + b'"}', t, seq)
-                    decoded = self._decoded_channel(link, direction, m)
-                    self._writer.add_message(decoded, t, message_json(m), t, seq)
-                    self.messages += 2
-                    if m.get_msgId() == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION and not self._autopilot_version:
-                        self._autopilot_version = True
-                        self._add_metadata("autopilot_version", {
-                            "sysid": str(m.get_srcSystem()), "link": link, **{
-                                k: str(v) for k, v in json.loads(message_json(m)).items()}})
-                self._dirty = True
-            except OSError as e:
-                self._fail(e)
+            while self._pending:
+                write = self._pending.popleft()
+                if self.failed or self._closed.is_set():
+                    continue  # dropped, as anything recorded after a failure or close
+                try:
+                    write()
+                    self._dirty = True
+                except OSError as e:
+                    self._fail(e)
 
     def _parse(self, link: str, direction: str, data: bytes) -> list[Any]:
         parser = self._parsers.get(link + direction)
@@ -246,27 +275,24 @@ class Recorder:
     # --- other topics ------------------------------------------------------------------
 
     def publish(self, topic: str, payload: dict[str, Any], t_ns: int | None = None) -> None:
-        """A JSON message on a Foxglove topic (schema by FOXGLOVE_SCHEMAS) or on /planner/events."""
+        """A JSON message on a Foxglove topic (schema by FOXGLOVE_SCHEMAS) or on /planner/events. `payload` may
+        be encoded later (see attach): a value nobody changes afterwards."""
         if self.failed or self._closed.is_set():
             return
         t = time.time_ns() if t_ns is None else t_ns
-        with self._lock:
-            if self._closed.is_set():
-                return
-            try:
-                cid = self._channels.get(topic)
-                if cid is None:
-                    if topic == EVENTS_TOPIC:
-                        sid = self._schema(EVENTS_SCHEMA, "jsonschema", json.dumps(_EVENTS_JSON_SCHEMA).encode())
-                    else:
-                        name = FOXGLOVE_SCHEMAS[topic]
-                        sid = self._schema(name, "jsonschema", foxglove_schema(name))
-                    cid = self._channels[topic] = self._writer.register_channel(topic, "json", sid)
-                self._writer.add_message(cid, t, to_json(payload), t)
-                self.messages += 1
-                self._dirty = True
-            except OSError as e:
-                self._fail(e)
+        self._hold(lambda: self._write_message(topic, payload, t))
+
+    def _write_message(self, topic: str, payload: dict[str, Any], t: int) -> None:
+        cid = self._channels.get(topic)
+        if cid is None:
+            if topic == EVENTS_TOPIC:
+                sid = self._schema(EVENTS_SCHEMA, "jsonschema", json.dumps(_EVENTS_JSON_SCHEMA).encode())
+            else:
+                name = FOXGLOVE_SCHEMAS[topic]
+                sid = self._schema(name, "jsonschema", foxglove_schema(name))
+            cid = self._channels[topic] = self._writer.register_channel(topic, "json", sid)
+        self._writer.add_message(cid, t, to_json(payload), t)
+        self.messages += 1
 
     def metadata(self, name: str, data: dict[str, str]) -> None:
         """A metadata record (string keys and values)."""
@@ -286,6 +312,7 @@ class Recorder:
     def _guarded(self, action: Callable[[], None]) -> None:
         if self.failed or self._closed.is_set():
             return
+        self.drain()  # after what came before it
         with self._lock:
             if self._closed.is_set():
                 return
@@ -307,6 +334,7 @@ class Recorder:
 
     def flush(self) -> None:
         """Close the chunk in progress and push it to the disk (the file is readable up to here)."""
+        self.drain()
         with self._lock:
             if not self._dirty or self.failed or self._closed.is_set():
                 return
@@ -328,6 +356,7 @@ class Recorder:
         """Write the summary and index and close the file (idempotent)."""
         if self._closed.is_set():
             return
+        self.drain()
         self._closed.set()
         self._flusher.join(timeout=5)
         with self._lock:

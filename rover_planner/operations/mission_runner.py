@@ -75,6 +75,7 @@ STALL_S = 3.0
 STALL_MOVE_M = 0.05
 STALL_TURN_DEG = 2.0
 STOPPED_M_S = 0.05  # a car stopped to replan: slower than this
+ALIVE_EVERY_S = 0.1  # wall seconds between looks at a child simulator (a system call), not at every message
 ENDED_EARLY_LIMIT = 3  # missions the vehicle ends with goals left, in a row, before the run gives up
 # ArduPilot's output functions (SERVOn_FUNCTION): what says how the frame steers.
 SKID_FUNCTIONS = {73, 74}  # ThrottleLeft, ThrottleRight
@@ -285,13 +286,15 @@ class MissionRun:
         """Follow the rover, replanning as it goes, until the last goal (True) or `timeout_s` wall seconds
         (False); beats the GCS heartbeat and watches the vehicle's."""
         wall0 = time.monotonic()
-        last_show = 0.0
+        last_show = last_alive = 0.0
         while not self.done:
             now = time.monotonic()
             if now - wall0 > timeout_s:
                 return False
-            if not self.alive():
-                raise LinkLostError("the simulator exited")
+            if now - last_alive > ALIVE_EVERY_S:
+                last_alive = now
+                if not self.alive():
+                    raise LinkLostError("the simulator exited")
             if self.clock() - self.last_heartbeat > self.link_timeout_s:
                 raise LinkLostError(f"no heartbeat from vehicle {self.vehicle.sysid} for {self.link_timeout_s:g} s")
             self.conn.recv_match(blocking=True, timeout=0.1)  # what arrives is observed by the message hook

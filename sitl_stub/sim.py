@@ -145,6 +145,10 @@ class Simulator:
         self._home_local = geo_to_enu(self.origin, self.home)[:2]
         self._geo_at: tuple[float, GeoPoint] | None = None
         self._scan_at: tuple[float, np.ndarray] | None = None
+        self._ranges_at: tuple[float, int, list[int]] | None = None  # (t, max cm, OBSTACLE_DISTANCE's distances)
+        # (mission, inputs, answer) of _stops_at, asked every step of a leg; the mission by identity: an
+        # upload stores a new list
+        self._stops: tuple[list[Item], tuple[Any, ...], bool] | None = None
 
     # --- sending -------------------------------------------------------------------------
 
@@ -418,6 +422,12 @@ class Simulator:
 
     def _stops_at(self, seq: int, target: tuple[float, float]) -> bool:
         """Whether to arrive stopped: at the last item, or (skid steering) before a turn sharp enough to pivot."""
+        inputs = (seq, target, self.leg_origin, self.params.skid_steering, self.params["WP_PIVOT_ANGLE"])
+        if self._stops is None or self._stops[0] is not self.missions.items or self._stops[1] != inputs:
+            self._stops = (self.missions.items, inputs, self._stops_at_now(seq, target))
+        return self._stops[2]
+
+    def _stops_at_now(self, seq: int, target: tuple[float, float]) -> bool:
         nxt = next((self.missions.item(s) for s in range(seq + 1, self.missions.count)
                     if self.missions.item(s).command in NAV_COMMANDS), None)
         if nxt is None or nxt.command != mavlink.MAV_CMD_NAV_WAYPOINT:
@@ -789,15 +799,18 @@ class Simulator:
 
     def _lidar(self, name: str, usec: int) -> Any:
         max_cm = round(self.params["SIM_LIDAR_RANGE"] * 100)
-        sectors = self.lidar_scan()
-        # OBSTACLE_DISTANCE: max_distance + 1 means "nothing in range"; UINT16_MAX "no reading".
-        cm = np.where(np.isfinite(sectors), np.clip(np.round(sectors * 100), LIDAR_MIN_CM, max_cm), max_cm + 1)
+        if self._ranges_at is None or self._ranges_at[:2] != (self.t, max_cm):  # both messages of a scan share it
+            sectors = self.lidar_scan()
+            # OBSTACLE_DISTANCE: max_distance + 1 means "nothing in range"; UINT16_MAX "no reading".
+            cm = np.where(np.isfinite(sectors), np.clip(np.round(sectors * 100), LIDAR_MIN_CM, max_cm), max_cm + 1)
+            self._ranges_at = (self.t, max_cm, cm.astype(np.int64).tolist())
+        cm_list = self._ranges_at[2]
         if name == "DISTANCE_SENSOR":
-            return mavlink.MAVLink_distance_sensor_message(usec // 1000, LIDAR_MIN_CM, max_cm, int(cm[0]),
+            return mavlink.MAVLink_distance_sensor_message(usec // 1000, LIDAR_MIN_CM, max_cm, cm_list[0],
                                                            mavlink.MAV_DISTANCE_SENSOR_LASER, 0,
                                                            mavlink.MAV_SENSOR_ROTATION_NONE, 0)
         return mavlink.MAVLink_obstacle_distance_message(
-            usec, mavlink.MAV_DISTANCE_SENSOR_LASER, [int(c) for c in cm], 360 // LIDAR_SECTORS, LIDAR_MIN_CM,
+            usec, mavlink.MAV_DISTANCE_SENSOR_LASER, cm_list, 360 // LIDAR_SECTORS, LIDAR_MIN_CM,
             max_cm, 360.0 / LIDAR_SECTORS, 0.0, mavlink.MAV_FRAME_BODY_FRD)
 
     def _refuse_ftp(self, msg: Any, who: Requester) -> None:

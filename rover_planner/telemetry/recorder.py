@@ -8,7 +8,9 @@ since the Unix epoch; the MCAP `sequence` is the frame's MAVLink seq):
 - raw, the exact bytes (base64 in JSON), on `/mavlink/raw`, one channel per link and
   direction, so a replay can re-send them bit for bit.
 
-Other topics (Foxglove messages, planner events) go through `publish`. A background
+Other topics (Foxglove messages, planner events) go through `publish`. With `live`, every
+decoded frame and published message is handed to that live view too (the same JSON bytes;
+telemetry/live_view.py), which never holds up recording. A background
 thread closes the current chunk and flushes it to disk at least every `flush_s`, so a
 process killed with SIGKILL leaves a file readable up to the last second; `close()`
 writes the summary and index. A write error mid-run is reported once through `warn`
@@ -45,7 +47,7 @@ import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mcap.writer import CompressionType, Writer
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -61,6 +63,9 @@ from rover_planner.mavlink.mavlink_json import (
 )
 from rover_planner.telemetry.foxglove_messages import FOXGLOVE_SCHEMAS, foxglove_schema
 from rover_planner.telemetry.log_topics import EVENTS_SCHEMA, EVENTS_TOPIC, RAW_SCHEMA, RAW_TOPIC
+
+if TYPE_CHECKING:
+    from rover_planner.telemetry.live_view import LiveView
 
 MIN_FREE_BYTES = 16 * 2**20
 DEFAULT_MAX_BYTES = 1024 * 2**20  # per part of a log (--log-max-mb)
@@ -96,17 +101,34 @@ def part_path(path: Path, part: int) -> Path:
     return path if part == 1 else path.with_name(f"{path.stem}.{part}{path.suffix}")
 
 
+def topic_schema(topic: str) -> tuple[str, bytes]:
+    """The schema name and JSON Schema of one of the topics `publish` takes (Foxglove's or /planner/events).
+
+    >>> topic_schema("/vehicle/fix")[0]
+    'foxglove.LocationFix'
+    """
+    if topic == EVENTS_TOPIC:
+        return EVENTS_SCHEMA, json.dumps(_EVENTS_JSON_SCHEMA).encode()
+    name = FOXGLOVE_SCHEMAS[topic]
+    return name, foxglove_schema(name)
+
+
 def _warn(text: str) -> None:
     print(f"rover-planner: warning: {text}", file=sys.stderr, flush=True)
 
 
 class Recorder:
     """An MCAP log being written to `path` (created with its folder; LogFileError if it cannot be;
-    `exclusive`: LogFileError if it exists)."""
+    `exclusive`: LogFileError if it exists; `live`: a live view fed what is recorded, its topics advertised
+    from the start)."""
 
     def __init__(self, path: str | Path, *, flush_s: float = 1.0, warn: Callable[[str], None] = _warn,
-                 exclusive: bool = False, max_bytes: int | None = None) -> None:
+                 exclusive: bool = False, max_bytes: int | None = None, live: LiveView | None = None) -> None:
         self.path = Path(path)
+        self.live = live
+        if live is not None:  # a viewer's panels find every topic of a run before its first message
+            for topic in (*FOXGLOVE_SCHEMAS, EVENTS_TOPIC):
+                live.declare(topic, *topic_schema(topic))
         self.warn = warn
         self.failed: str | None = None
         self.messages = 0
@@ -193,8 +215,11 @@ class Recorder:
                     raw = self._raw_channel(link, direction)
                     self._writer.add_message(raw, t, b'{"data":"' + base64.b64encode(buf) + b'"}', t, seq)
                     decoded = self._decoded_channel(link, direction, m)
-                    self._writer.add_message(decoded, t, message_json(m), t, seq)
+                    data = message_json(m)
+                    self._writer.add_message(decoded, t, data, t, seq)
                     self.messages += 2
+                    if self.live is not None:
+                        self.live.publish(f"/mavlink/{m.get_type()}", data, t)
                     if m.get_msgId() == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION and not self._autopilot_version:
                         self._autopilot_version = True
                         self._add_metadata("autopilot_version", {
@@ -234,13 +259,16 @@ class Recorder:
         cid = self._channels.get(key)
         if cid is None:
             if is_unknown(msg):  # an id the dialect lacks: its own topic, e.g. /mavlink/UNKNOWN_60000
-                sid = self._schema("mavlink.UNKNOWN", "jsonschema", json.dumps(UNKNOWN_SCHEMA).encode())
+                name, schema = "mavlink.UNKNOWN", json.dumps(UNKNOWN_SCHEMA).encode()
             else:
-                kind = type(msg)
-                sid = self._schema(schema_name(kind), "jsonschema", json.dumps(message_schema(kind)).encode())
+                name, schema = schema_name(type(msg)), json.dumps(message_schema(type(msg))).encode()
             meta = {**self._links.get(link, {"link": link}), "direction": direction,
                     "sysid": str(key[2]), "compid": str(key[3])}
-            cid = self._channels[key] = self._writer.register_channel(f"/mavlink/{key[4]}", "json", sid, meta)
+            topic = f"/mavlink/{key[4]}"
+            cid = self._channels[key] = self._writer.register_channel(topic, "json", self._schema(name, "jsonschema",
+                                                                                                 schema), meta)
+            if self.live is not None:
+                self.live.declare(topic, name, schema)
         return cid
 
     # --- other topics ------------------------------------------------------------------
@@ -256,14 +284,14 @@ class Recorder:
             try:
                 cid = self._channels.get(topic)
                 if cid is None:
-                    if topic == EVENTS_TOPIC:
-                        sid = self._schema(EVENTS_SCHEMA, "jsonschema", json.dumps(_EVENTS_JSON_SCHEMA).encode())
-                    else:
-                        name = FOXGLOVE_SCHEMAS[topic]
-                        sid = self._schema(name, "jsonschema", foxglove_schema(name))
+                    name, schema = topic_schema(topic)
+                    sid = self._schema(name, "jsonschema", schema)
                     cid = self._channels[topic] = self._writer.register_channel(topic, "json", sid)
-                self._writer.add_message(cid, t, to_json(payload), t)
+                data = to_json(payload)
+                self._writer.add_message(cid, t, data, t)
                 self.messages += 1
+                if self.live is not None:
+                    self.live.publish(topic, data, t)
                 self._dirty = True
             except OSError as e:
                 self._fail(e)

@@ -1,0 +1,155 @@
+"""The run's topics streamed live over the Foxglove WebSocket protocol (`foxglove-sdk`), beside the MCAP log.
+
+A second sink of what the recorder writes: the recorder declares each topic it opens and
+hands over the very JSON bytes it writes (its `publish` topics and the decoded
+`/mavlink/<MSG>` frames; raw frames stay in the log only), so what the live view shows the
+log holds. Messages on one topic from several links or directions share one live channel,
+as Foxglove merges them when it opens the log.
+
+The run never waits for a viewer: `publish` puts the message on a bounded queue, and when
+the queue is full the message is dropped for the live view only and counted (`dropped`); a
+thread of its own hands the queue to the SDK, which keeps at most `message_backlog_size`
+messages per client and drops the oldest for a client that reads too slowly.
+
+Latching, as foxglove_bridge does for transient-local topics: the last `/map` and
+`/obstacles` and every route (`/route`, `/route/geojson`, up to ROUTES_KEPT) are kept and sent
+again when a client subscribes, so a viewer that connects late sees the map and routes at
+once. The SDK sends to a server's clients, not to one of them, so clients already subscribed
+get those messages a second time (each replaces what it showed).
+
+Example (needs the `live` extra; port 0 picks a free one):
+    >>> view = LiveView("127.0.0.1", 0)
+    >>> view.declare("/planner/events", "rover_planner.PlannerEvent", b"{}")
+    >>> view.publish("/planner/events", b'{"kind": "plan"}', 1_700_000_000_000_000_000)
+    >>> view.close(); view.forwarded, view.dropped
+    (1, 0)
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import queue
+import threading
+from collections import deque
+from typing import Any
+
+from rover_planner.common.errors import InputError
+
+DEFAULT_HOST = "127.0.0.1"
+DEFAULT_PORT = 8765  # Foxglove's default for a WebSocket connection
+QUEUE_SIZE = 4096  # messages between the run and the SDK: ~2 s of a busy run's telemetry
+ROUTES_KEPT = 64  # routes sent again to a late subscriber (the initial plan and the latest replans)
+LATCHED = {"/map": 1, "/obstacles": 1, "/route": ROUTES_KEPT, "/route/geojson": ROUTES_KEPT}
+INSTALL_HINT = "needs the Foxglove SDK: pip install -e '.[live]'"
+_STOP = object()
+
+
+def live_address(text: str) -> tuple[str, int]:
+    """`--live [HOST:]PORT` as (host, port); an argparse type (one-line error on bad input).
+
+    >>> live_address("9000"), live_address("0.0.0.0:8765")
+    (('127.0.0.1', 9000), ('0.0.0.0', 8765))
+    """
+    host, _, port = text.rpartition(":")
+    if not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise argparse.ArgumentTypeError(f"expected [HOST:]PORT with a port from 0 to 65535, not {text!r}")
+    return host or DEFAULT_HOST, int(port)
+
+
+class LiveView:
+    """A Foxglove WebSocket server on `host`:`port` (0: any free port; `port` tells which) streaming what it
+    is handed.
+
+    Parameters:
+        host (str, default "127.0.0.1"): the address to listen on; "0.0.0.0" for other machines.
+        port (int, default 8765): the TCP port; 0 picks a free one.
+        queue_size (int, default QUEUE_SIZE): messages waiting for the SDK before new ones are dropped.
+        name (str, default "rover-planner"): the server's name, shown by Foxglove.
+
+    InputError (exit 2) if the SDK is not installed or the address cannot be listened on.
+    """
+
+    def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, *, queue_size: int = QUEUE_SIZE,
+                 name: str = "rover-planner") -> None:
+        try:
+            import foxglove
+        except ImportError:
+            raise InputError("--live", None, "", INSTALL_HINT) from None
+        self._fox = foxglove
+        self._context = foxglove.Context()  # our channels go to this server only, never the SDK's global sinks
+        try:
+            self._server = foxglove.start_server(name=name, host=host, port=port, context=self._context,
+                                                 server_listener=self)
+        except RuntimeError as e:
+            raise InputError("--live", None, f"{host}:{port}", str(e).removeprefix("FoxgloveError: ")) from None
+        self.host, self.port = host, self._server.port
+        self.forwarded = 0  # messages handed to the SDK (latched ones sent again not counted)
+        self.dropped = 0  # messages the queue had no room for: lost to the live view, never to the log
+        self._channels: dict[str, Any] = {}
+        self._topics: dict[int, str] = {}  # SDK channel id -> topic, for subscriptions
+        self._latched: dict[str, deque[tuple[bytes, int]]] = {}
+        self._queue: queue.Queue[Any] = queue.Queue(queue_size)
+        self._closed = False
+        self._worker = threading.Thread(target=self._send_loop, name="live-view", daemon=True)
+        self._worker.start()
+
+    @property
+    def url(self) -> str:
+        """What to give Foxglove's "Open connection" (Foxglove WebSocket)."""
+        return f"ws://{self.host}:{self.port}"
+
+    def declare(self, topic: str, schema_name: str, schema: bytes, metadata: dict[str, str] | None = None) -> None:
+        """Advertise `topic` (JSON messages, `schema` a JSON Schema named `schema_name`); again: nothing."""
+        if topic in self._channels:
+            return
+        schema_record = self._fox.Schema(name=schema_name, encoding="jsonschema", data=schema)
+        channel = self._fox.Channel(topic, schema=schema_record, message_encoding="json", context=self._context,
+                                    metadata=metadata)
+        self._topics[channel.id()] = topic
+        self._channels[topic] = channel
+
+    def publish(self, topic: str, data: bytes, t_ns: int, *, wait: bool = False) -> None:
+        """Queue one JSON message on a declared topic, stamped `t_ns` (ns since the epoch). Never blocks
+        unless `wait` (for a replay, which has no run to hold up): a full queue drops it and counts it."""
+        try:
+            self._queue.put((topic, data, t_ns), block=wait, timeout=1.0 if wait else None)
+        except queue.Full:
+            self.dropped += 1
+
+    def _send_loop(self) -> None:
+        while (item := self._queue.get()) is not _STOP:
+            topic, data, t_ns = item
+            if data is None:  # a subscription to a latched topic: its kept messages again
+                for kept, t in list(self._latched.get(topic, ())):
+                    self._channels[topic].log(kept, log_time=t)
+                continue
+            self._channels[topic].log(data, log_time=t_ns)
+            self.forwarded += 1
+            depth = LATCHED.get(topic)
+            if depth is not None:
+                self._latched.setdefault(topic, deque(maxlen=depth)).append((data, t_ns))
+
+    def on_subscribe(self, client: Any, channel: Any) -> None:
+        """The SDK's listener: a client subscribed to `channel`; a latched topic's messages are sent again (from
+        the sending thread, after the SDK has finished the subscription)."""
+        topic = self._topics.get(channel.id)
+        if topic in LATCHED:
+            try:
+                self._queue.put_nowait((topic, None, 0))
+            except queue.Full:
+                self.dropped += 1
+
+    def close(self) -> None:
+        """Send what is queued (waiting at most a few seconds), then stop the server (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        with contextlib.suppress(queue.Full):  # a sender stuck that long: the daemon thread ends with us
+            self._queue.put(_STOP, timeout=5.0)
+        self._worker.join(timeout=5.0)
+        self._server.stop()
+
+    def summary(self) -> str:
+        """One line for the command's end: where it was served, what it streamed and dropped."""
+        return f"live view {self.url}: {self.forwarded} messages streamed, {self.dropped} dropped"

@@ -34,7 +34,7 @@ import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, InvalidMagic, McapError, UnsupportedCompressionError
 from mcap.opcode import Opcode
-from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata
+from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.writer import MCAP0_MAGIC as MCAP_MAGIC
 
 from rover_planner.common.errors import LogFileError
@@ -99,8 +99,9 @@ _INDEX_HEAD = struct.Struct("<HI")  # channel id, byte length of the entries
 _LENGTH = struct.Struct("<Q")
 _MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 RECORD_SIZE_LIMIT = 1 << 30
-_READERS: dict[int, Any] = {Opcode.CHUNK: Chunk.read, Opcode.CHANNEL: Channel.read, Opcode.METADATA: Metadata.read,
-                            Opcode.ATTACHMENT: Attachment.read, Opcode.FOOTER: Footer.read}
+_READERS: dict[int, Any] = {Opcode.CHUNK: Chunk.read, Opcode.SCHEMA: Schema.read, Opcode.CHANNEL: Channel.read,
+                            Opcode.METADATA: Metadata.read, Opcode.ATTACHMENT: Attachment.read,
+                            Opcode.FOOTER: Footer.read}
 _LOOSE_BATCH = 4096
 # What a damaged file can raise while being read: it ends the reading, with `error` set.
 _READ_ERRORS = (McapError, EOFError, struct.error, zlib.error, ValueError, IndexError, zstandard.ZstdError,
@@ -116,7 +117,8 @@ def _little_endian(raw: np.ndarray, at: np.ndarray, size: int) -> np.ndarray:
 
 
 class LogReader:
-    """One pass over an MCAP file: `messages()` yields (channel, Record); metadata and attachments on the way."""
+    """One pass over an MCAP file: `messages()` yields (channel, Record); schemas, metadata and attachments on
+    the way."""
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
@@ -126,6 +128,7 @@ class LogReader:
         except OSError as e:
             raise LogFileError(str(self.path), None, "", e.strerror or str(e)) from None
         self.channels: dict[int, Channel] = {}
+        self.schemas: dict[int, Schema] = {}  # by id, each read before the first channel that names it
         self.metadata: dict[str, dict[str, str]] = {}
         self.attachments: dict[str, bytes] = {}
         self.complete = False
@@ -172,6 +175,8 @@ class LogReader:
                     pending = (record, [])
                 elif isinstance(record, Channel):
                     self.channels[record.id] = record
+                elif isinstance(record, Schema):
+                    self.schemas[record.id] = record
                 elif isinstance(record, Metadata):
                     self.metadata[record.name] = dict(record.metadata)
                 elif isinstance(record, Attachment):
@@ -320,4 +325,7 @@ class LogReader:
             elif opcode == Opcode.CHANNEL:
                 record = Channel.read(ReadDataStream(BytesIO(data[body:pos])))
                 channels[record.id] = record
+            elif opcode == Opcode.SCHEMA:
+                schema = Schema.read(ReadDataStream(BytesIO(data[body:pos])))
+                self.schemas[schema.id] = schema
         return Batch(np.array(ids, np.int64), np.array(seqs, np.int64), np.array(times, np.int64), picked)

@@ -1,5 +1,5 @@
 """The commands on recorded logs: `replay` (analyse, plot, export as tlog, re-send to a ground
-station) and `import-tlog`.
+station, stream to Foxglove), `import-tlog`, and `layout` (the Foxglove layout for logs and live views).
 """
 
 from __future__ import annotations
@@ -8,6 +8,7 @@ import argparse
 import json
 import sys
 import time
+from importlib import resources
 from pathlib import Path
 
 from rover_planner.cli.plan import check_output
@@ -77,12 +78,39 @@ def cmd_replay(args: argparse.Namespace) -> int:
         bar.done()
         print(f"sent {n} frames to {args.udp}", file=sys.stderr)
         _warn_if_none(n, args.logs[0])
+    if args.live:
+        from rover_planner.telemetry.live_view import LiveView
+        from rover_planner.telemetry.log_playback import stream_live
+
+        view = LiveView(*args.live)
+        print(f"rover-planner: streaming {args.logs[0]} at {args.rate}x on {view.url} (Foxglove: Open connection, "
+              "Foxglove WebSocket)", file=sys.stderr, flush=True)
+        bar = _ProgressBar(f"replay to {view.url}")
+        span = max(analyses[0].wall_s, 1e-9)
+        try:
+            stream_live(args.logs[0], view, None if args.rate == "max" else float(args.rate),
+                        on_progress=lambda sent, log_s: bar(min(log_s / span, 1.0)))
+        finally:
+            view.close()
+        bar.done()
+        print(f"rover-planner: {view.summary()}", file=sys.stderr)
     return 0
 
 
 def _warn_if_none(frames: int, log: str) -> None:
     if frames == 0:
         print(f"rover-planner: warning: {log} holds no frames the vehicle sent", file=sys.stderr)
+
+
+def cmd_layout(args: argparse.Namespace) -> int:
+    """Write the shipped Foxglove layout (telemetry/foxglove_layout.json) to `--out`."""
+    text = resources.files("rover_planner.telemetry").joinpath("foxglove_layout.json").read_text()
+    try:
+        Path(args.out).write_text(text)
+    except OSError as e:
+        raise InputError(args.out, "--out", "", e.strerror or str(e)) from None
+    print(f"wrote the Foxglove layout to {args.out} (Foxglove: Layouts, Import from file)", file=sys.stderr)
+    return 0
 
 
 def cmd_import_tlog(args: argparse.Namespace) -> int:

@@ -19,7 +19,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from rover_planner import __version__
-from rover_planner.cli.logs import cmd_import_tlog, cmd_replay
+from rover_planner.cli.logs import cmd_import_tlog, cmd_layout, cmd_replay
 from rover_planner.cli.plan import cmd_plan
 from rover_planner.cli.vehicle import cmd_compare, cmd_run, cmd_serve, cmd_upload
 from rover_planner.common.cli_parser import OneLineParser
@@ -27,6 +27,7 @@ from rover_planner.common.errors import RoverPlannerError
 from rover_planner.mavlink.signing import signing_options
 from rover_planner.mavlink.signing import sysid_list as _sysids
 from rover_planner.planning.settings import ALGORITHMS
+from rover_planner.telemetry.live_view import DEFAULT_HOST, DEFAULT_PORT, live_address
 
 # Each command imports what it uses: numba (planning) and pymavlink take a third of a second to load,
 # which `replay` and `--help` need not wait for.
@@ -109,6 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "unknown environment), or the true world")
     run.add_argument("--timeout", type=float, default=600.0, help="give up after this many wall seconds")
     _link_options(run)
+    _live_option(run)
 
     serve = sub.add_parser("serve", help="route MAVLink between a vehicle and ground stations, planning their go-tos")
     serve.add_argument("--mission", required=True, help="mission YAML: the map to plan on, the vehicle's settings")
@@ -121,6 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--allow-gcs", type=_sysids, metavar="ID[,ID...]",
                        help="only ground stations with these sysids may command the vehicle through us")
     _link_options(serve)
+    _live_option(serve)
 
     replay = sub.add_parser("replay", help="analyse recorded MCAP logs; plot, export or re-broadcast one")
     replay.add_argument("logs", nargs="+", metavar="LOG.mcap", help="one log (summary) or several (comparison)")
@@ -128,8 +131,10 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--png", metavar="FILE", help="draw the map, routes, track, obstacles, speed and heading")
     replay.add_argument("--udp", metavar="URL", help="re-send the vehicle's frames to a ground station, "
                                                      "e.g. udpout:127.0.0.1:14550")
-    replay.add_argument("--rate", choices=("1", "10", "max"), default="1", help="with --udp: pace (default 1x)")
+    replay.add_argument("--rate", choices=("1", "10", "max"), default="1",
+                        help="with --udp or --live: pace (default 1x)")
     replay.add_argument("--tlog", metavar="OUT.tlog", help="export the vehicle link as a MAVLink telemetry log")
+    _live_option(replay, "stream the log's topics to Foxglove at --rate")
 
     cmp = sub.add_parser("compare", help="plan and drive missions with each algorithm; tabulate what turns cost")
     cmp.add_argument("missions", nargs="+", metavar="MISSION", help="mission YAML files")
@@ -145,6 +150,10 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--png", metavar="FILE", help="a grouped bar chart of travel time and turns")
     cmp.add_argument("--json", action="store_true", help="print JSON instead of the table")
     cmp.add_argument("--logs", metavar="DIR", help="keep each drive's MCAP log in this folder")
+    _live_option(cmp)
+
+    lay = sub.add_parser("layout", help="write the Foxglove layout for the logs and the live view (Import from file)")
+    lay.add_argument("--out", required=True, metavar="FILE.json", help="the layout file to write")
 
     imp = sub.add_parser("import-tlog", help="convert a MAVLink telemetry log (.tlog) to an MCAP log")
     imp.add_argument("tlog", help="MAVProxy / QGroundControl .tlog file")
@@ -170,6 +179,13 @@ def _link_options(p: argparse.ArgumentParser) -> None:
     signing_options(p)
 
 
+def _live_option(p: argparse.ArgumentParser, what: str = "stream the run's topics to Foxglove as they are recorded"
+                 ) -> None:
+    p.add_argument("--live", type=live_address, nargs="?", const=(DEFAULT_HOST, DEFAULT_PORT), metavar="[HOST:]PORT",
+                   help=f"{what}: a Foxglove WebSocket server (default {DEFAULT_HOST}:{DEFAULT_PORT}; needs the "
+                        "live extra)")
+
+
 def _interrupt(*_: object) -> None:
     raise KeyboardInterrupt
 
@@ -181,10 +197,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.argv = ["rover-planner", *(sys.argv[1:] if argv is None else argv)]
     if getattr(args, "compare", False) and not args.png:
         parser.error("--compare draws on the --png image; give --png FILE too")
-    if args.command == "replay" and len(args.logs) > 1 and (args.png or args.udp or args.tlog):
-        parser.error("--png, --udp and --tlog take a single log")
-    if args.command == "replay" and args.rate != "1" and not args.udp:
-        parser.error("--rate paces --udp; give --udp URL too")
+    if args.command == "replay" and len(args.logs) > 1 and (args.png or args.udp or args.tlog or args.live):
+        parser.error("--png, --udp, --tlog and --live take a single log")
+    if args.command == "replay" and args.rate != "1" and not (args.udp or args.live):
+        parser.error("--rate paces --udp or --live; give one of them too")
+    if args.command == "replay" and args.udp and args.live:
+        parser.error("--udp and --live each play the log back; give one of them")
+    if getattr(args, "live", None) and getattr(args, "no_log", False):
+        parser.error("--live streams what the log records; it cannot go with --no-log")
     if args.command == "run" and args.connect and args.speedup is not None:
         parser.error("--speedup sets the simulator run starts; a vehicle named by --connect keeps its own clock")
     if args.command == "run" and args.lockstep and not args.connect:
@@ -194,7 +214,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, _interrupt)
     try:
         return {"plan": cmd_plan, "upload": cmd_upload, "run": cmd_run, "serve": cmd_serve, "replay": cmd_replay,
-                "import-tlog": cmd_import_tlog, "compare": cmd_compare}[args.command](args)
+                "import-tlog": cmd_import_tlog, "compare": cmd_compare, "layout": cmd_layout}[args.command](args)
     except RoverPlannerError as e:
         print(f"rover-planner: error: {e}", file=sys.stderr)
         return e.exit_code

@@ -20,6 +20,7 @@ from rover_planner.mission.schema import Mission, load_mission
 if TYPE_CHECKING:
     from rover_planner.mission.geo import GeoPoint
     from rover_planner.operations.mission_runner import RunSummary
+    from rover_planner.telemetry.live_view import LiveView
     from rover_planner.telemetry.recorder import Recorder
 
 
@@ -50,8 +51,27 @@ def _signing_key(args: argparse.Namespace) -> bytes | None:
     return resolve_key(args.signing_key, args.signing_passphrase, args.signing_key_file)
 
 
+def _open_live(args: argparse.Namespace) -> LiveView | None:
+    """The live view of `--live` (None without it), announced on stderr."""
+    if getattr(args, "live", None) is None:
+        return None
+    from rover_planner.telemetry.live_view import LiveView
+
+    view = LiveView(*args.live)
+    print(f"rover-planner: live view on {view.url} (Foxglove: Open connection, Foxglove WebSocket)", file=sys.stderr,
+          flush=True)
+    return view
+
+
+def _close_live(view: LiveView | None) -> None:
+    if view is not None:
+        view.close()
+        print(f"rover-planner: {view.summary()}", file=sys.stderr, flush=True)
+
+
 def _open_recorder(args: argparse.Namespace, command: str) -> Recorder | None:
-    """The MCAP log of this command (before any link is opened, so a bad path stops nothing midway)."""
+    """The MCAP log of this command (before any link is opened, so a bad path stops nothing midway), with the
+    live view of `--live` beside it."""
     from rover_planner.telemetry.recorder import DEFAULT_MAX_BYTES, Recorder, default_log_path
 
     if args.no_log:
@@ -60,11 +80,20 @@ def _open_recorder(args: argparse.Namespace, command: str) -> Recorder | None:
     if path.suffix.lower() != ".mcap":
         raise LogFileError(str(path), "--log", "", "must name a .mcap file")
     max_bytes = int(args.log_max_mb * 2**20) if args.log_max_mb else DEFAULT_MAX_BYTES
-    return Recorder(path, exclusive=not args.log, max_bytes=max_bytes)
+    live = _open_live(args)
+    try:
+        return Recorder(path, exclusive=not args.log, max_bytes=max_bytes, live=live)
+    except LogFileError:
+        _close_live(live)
+        raise
 
 
 def _close_recorder(rec: Recorder | None) -> None:
     if rec is not None:
+        if rec.live is not None:  # drained first, so the log's metadata holds what the viewers missed
+            _close_live(rec.live)
+            rec.metadata("live_view", {"url": rec.live.url, "streamed": rec.live.forwarded,
+                                       "dropped": rec.live.dropped})
         rec.close()
         if rec.failed:
             print(f"rover-planner: log {rec.path} holds what was recorded before: {rec.failed}", file=sys.stderr,
@@ -195,9 +224,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
     for m in args.missions:
         load_mission(m)  # every mission checked before the first drive
     prepare_core()
-    rows = compare([Path(m) for m in args.missions], args.algorithms, args.known,
-                   DriveOptions(speedup=args.speedup), args.repeats, Path(args.logs) if args.logs else None,
-                   progress=lambda text: print(f"rover-planner: {text}...", file=sys.stderr, flush=True))
+    live = _open_live(args)
+    try:
+        rows = compare([Path(m) for m in args.missions], args.algorithms, args.known,
+                       DriveOptions(speedup=args.speedup), args.repeats, Path(args.logs) if args.logs else None,
+                       progress=lambda text: print(f"rover-planner: {text}...", file=sys.stderr, flush=True),
+                       live=live)
+    finally:
+        _close_live(live)
     if args.md:
         _write_text(args.md, table(rows, markdown=True) + "\n")
     if args.png:

@@ -18,6 +18,7 @@ import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rover_planner.common.errors import PlanningError
 from rover_planner.mission.plan import plan_mission
@@ -28,6 +29,9 @@ from rover_planner.planning.grid import GridMap
 from rover_planner.telemetry.log_analysis import analyse
 from rover_planner.telemetry.recorder import Recorder
 from rover_planner.telemetry.run_log import RunLog
+
+if TYPE_CHECKING:
+    from rover_planner.telemetry.live_view import LiveView
 
 KNOWN = {"full": "world", "none": "none", "map": "map"}
 
@@ -81,9 +85,10 @@ def plan_figures(row: CompareRow, mission: Mission, known: str, repeats: int) ->
 
 
 def drive_figures(row: CompareRow, mission: Mission, path: Path, known: str, options: DriveOptions,
-                  log_path: Path) -> None:
-    """Drive the mission with `row.algorithm`; the run's and its log's figures into `row`."""
-    rec = Recorder(log_path)
+                  log_path: Path, live: LiveView | None = None) -> None:
+    """Drive the mission with `row.algorithm`; the run's and its log's figures into `row` (`live`: streamed there
+    as it is recorded)."""
+    rec = Recorder(log_path, live=live)
     log = RunLog(rec, mission)
     log.session("compare", ["rover-planner", "compare", str(path), "--algorithm", row.algorithm])
     settings = replace(mission.planner, algorithm=row.algorithm)
@@ -108,9 +113,10 @@ def drive_figures(row: CompareRow, mission: Mission, path: Path, known: str, opt
 
 
 def compare(paths: list[Path], algorithms: list[str], known: str = "none", options: DriveOptions = DriveOptions(),
-            repeats: int = 5, log_dir: Path | None = None,
-            progress: Callable[[str], None] | None = None) -> list[CompareRow]:
-    """Plan and drive every mission with every algorithm; one row each, in order."""
+            repeats: int = 5, log_dir: Path | None = None, progress: Callable[[str], None] | None = None,
+            live: LiveView | None = None) -> list[CompareRow]:
+    """Plan and drive every mission with every algorithm; one row each, in order (`live`: every drive streamed to
+    that live view, one after the other)."""
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         logs = log_dir or Path(tmp)
@@ -124,6 +130,7 @@ def compare(paths: list[Path], algorithms: list[str], known: str = "none", optio
                     plan_figures(row, mission, known, repeats)
                 except PlanningError as e:
                     row.error = str(e)
-                drive_figures(row, mission, Path(path), known, options, logs / f"{mission.name}-{algorithm}.mcap")
+                drive_figures(row, mission, Path(path), known, options, logs / f"{mission.name}-{algorithm}.mcap",
+                              live)
                 rows.append(row)
     return rows

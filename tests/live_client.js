@@ -7,7 +7,7 @@
 //     {"event": "advertise", "topic", "encoding", "schemaName", "schemaEncoding", "schema"}
 //     {"event": "subscribe", "topic", "timeMs"}       timeMs: the wall clock when it was asked for
 //     {"event": "message", "topic", "logTimeNs", "data"}   data: the message's JSON text
-//     {"event": "close"}                              the server went away; the process then exits 0
+//     {"event": "close"}                              the server went away; the process then ends (0)
 const { FoxgloveClient } = require("@foxglove/ws-protocol");
 const WebSocket = require("ws");
 
@@ -50,13 +50,13 @@ function connect() {
     emit({ event: "message", topic: topics.get(subscriptionId), logTimeNs: timestamp.toString(),
            data: decoder.decode(data) });
   });
+  // No process.exit(): it would cut off what is still on its way down the stdout pipe; with the socket
+  // closed and no retry pending, node ends by itself once that is written.
   client.on("close", () => {
     if (opened) {
       emit({ event: "close" });
-      process.exit(0);
-    }
-    if (Date.now() - started >= RETRY_MS) {
-      process.exit(1);
+    } else if (Date.now() - started >= RETRY_MS) {
+      process.exitCode = 1;
     }
   });
 }

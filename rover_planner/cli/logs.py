@@ -81,18 +81,22 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.live:
         from rover_planner.telemetry.live_view import LiveView
         from rover_planner.telemetry.log_playback import stream_live
+        from rover_planner.telemetry.recorder import advertise_run_topics
 
         view = LiveView(*args.live)
-        print(f"rover-planner: streaming {args.logs[0]} at {args.rate}x on {view.url} (Foxglove: Open connection, "
-              "Foxglove WebSocket)", file=sys.stderr, flush=True)
-        bar = _ProgressBar(f"replay to {view.url}")
-        span = max(analyses[0].wall_s, 1e-9)
         try:
+            advertise_run_topics(view)  # the rest as the log names them, while it streams
+            print(f"rover-planner: waiting for Foxglove on {view.url} (Open connection, Foxglove WebSocket); "
+                  "Ctrl-C to stop", file=sys.stderr, flush=True)
+            view.wait_for_subscriber()
+            print(f"rover-planner: streaming {args.logs[0]} at {args.rate}x", file=sys.stderr, flush=True)
+            bar = _ProgressBar(f"replay to {view.url}")
+            span = max(analyses[0].wall_s, 1e-9)
             stream_live(args.logs[0], view, None if args.rate == "max" else float(args.rate),
                         on_progress=lambda sent, log_s: bar(min(log_s / span, 1.0)))
+            bar.done()
         finally:
             view.close()
-        bar.done()
         print(f"rover-planner: {view.summary()}", file=sys.stderr)
     return 0
 

@@ -11,11 +11,12 @@ the queue is full the message is dropped for the live view only and counted (`dr
 thread of its own hands the queue to the SDK, which keeps at most `message_backlog_size`
 messages per client and drops the oldest for a client that reads too slowly.
 
-Latching, as foxglove_bridge does for transient-local topics: the last `/map` and
-`/obstacles` and every route (`/route`, `/route/geojson`, up to ROUTES_KEPT) are kept and sent
-again when a client subscribes, so a viewer that connects late sees the map and routes at
-once. The SDK sends to a server's clients, not to one of them, so clients already subscribed
-get those messages a second time (each replaces what it showed).
+Latching, as foxglove_bridge does for transient-local topics: every topic's last message, and
+every route (`/route`, `/route/geojson`, up to ROUTES_KEPT), is kept and sent again when a
+client subscribes, so a viewer that connects late sees the map, the routes and the vehicle's
+state at once (and a MAVLink topic's first message, sent as it is advertised, before anyone
+could subscribe, still reaches the viewer). The SDK sends to a server's clients, not to one of
+them, so clients already subscribed get those messages a second time.
 
 Example (needs the `live` extra; port 0 picks a free one):
     >>> view = LiveView("127.0.0.1", 0)
@@ -40,7 +41,7 @@ DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765  # Foxglove's default for a WebSocket connection
 QUEUE_SIZE = 4096  # messages between the run and the SDK: ~2 s of a busy run's telemetry
 ROUTES_KEPT = 64  # routes sent again to a late subscriber (the initial plan and the latest replans)
-LATCHED = {"/map": 1, "/obstacles": 1, "/route": ROUTES_KEPT, "/route/geojson": ROUTES_KEPT}
+KEPT = {"/route": ROUTES_KEPT, "/route/geojson": ROUTES_KEPT}  # messages kept per topic: 1 unless named here
 INSTALL_HINT = "needs the Foxglove SDK: pip install -e '.[live]'"
 _STOP = object()
 
@@ -91,6 +92,7 @@ class LiveView:
         self._latched: dict[str, deque[tuple[bytes, int]]] = {}
         self._queue: queue.Queue[Any] = queue.Queue(queue_size)
         self._closed = False
+        self._subscribed = threading.Event()
         self._worker = threading.Thread(target=self._send_loop, name="live-view", daemon=True)
         self._worker.start()
 
@@ -120,25 +122,31 @@ class LiveView:
     def _send_loop(self) -> None:
         while (item := self._queue.get()) is not _STOP:
             topic, data, t_ns = item
-            if data is None:  # a subscription to a latched topic: its kept messages again
+            if data is None:  # a subscription: the topic's kept messages again
                 for kept, t in list(self._latched.get(topic, ())):
                     self._channels[topic].log(kept, log_time=t)
                 continue
             self._channels[topic].log(data, log_time=t_ns)
             self.forwarded += 1
-            depth = LATCHED.get(topic)
-            if depth is not None:
-                self._latched.setdefault(topic, deque(maxlen=depth)).append((data, t_ns))
+            if topic not in self._latched:
+                self._latched[topic] = deque(maxlen=KEPT.get(topic, 1))
+            self._latched[topic].append((data, t_ns))
 
     def on_subscribe(self, client: Any, channel: Any) -> None:
-        """The SDK's listener: a client subscribed to `channel`; a latched topic's messages are sent again (from
+        """The SDK's listener: a client subscribed to `channel`; the topic's kept messages are sent again (from
         the sending thread, after the SDK has finished the subscription)."""
+        self._subscribed.set()
         topic = self._topics.get(channel.id)
-        if topic in LATCHED:
+        if topic is not None:
             try:
                 self._queue.put_nowait((topic, None, 0))
             except queue.Full:
                 self.dropped += 1
+
+    def wait_for_subscriber(self, timeout_s: float | None = None) -> bool:
+        """Wait until a client has subscribed to a topic (at most `timeout_s`; None: until then); whether one has.
+        For a replay, which would otherwise stream to nobody."""
+        return self._subscribed.wait(timeout_s)
 
     def close(self) -> None:
         """Send what is queued (waiting at most a few seconds), then stop the server (idempotent)."""

@@ -113,6 +113,13 @@ def topic_schema(topic: str) -> tuple[str, bytes]:
     return name, foxglove_schema(name)
 
 
+def advertise_run_topics(view: LiveView) -> None:
+    """Declare every topic `publish` takes to a live view, so a viewer's panels find them before their first
+    message (and a replay has topics to be subscribed to before it starts)."""
+    for topic in (*FOXGLOVE_SCHEMAS, EVENTS_TOPIC):
+        view.declare(topic, *topic_schema(topic))
+
+
 def _warn(text: str) -> None:
     print(f"rover-planner: warning: {text}", file=sys.stderr, flush=True)
 
@@ -126,9 +133,8 @@ class Recorder:
                  exclusive: bool = False, max_bytes: int | None = None, live: LiveView | None = None) -> None:
         self.path = Path(path)
         self.live = live
-        if live is not None:  # a viewer's panels find every topic of a run before its first message
-            for topic in (*FOXGLOVE_SCHEMAS, EVENTS_TOPIC):
-                live.declare(topic, *topic_schema(topic))
+        if live is not None:
+            advertise_run_topics(live)
         self.warn = warn
         self.failed: str | None = None
         self.messages = 0

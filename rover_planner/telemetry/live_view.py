@@ -6,10 +6,12 @@ hands over the very JSON bytes it writes (its `publish` topics and the decoded
 log holds. Messages on one topic from several links or directions share one live channel,
 as Foxglove merges them when it opens the log.
 
-The run never waits for a viewer: `publish` puts the message on a bounded queue, and when
-the queue is full the message is dropped for the live view only and counted (`dropped`); a
-thread of its own hands the queue to the SDK, which keeps at most `message_backlog_size`
-messages per client and drops the oldest for a client that reads too slowly.
+The run never waits for a viewer: `publish` appends the message to a bounded queue (a deque,
+a fraction of a microsecond; queue.Queue's locks cost the recorder more than the rest of
+the live view), and when the queue is full the message is dropped for the live view only
+and counted (`dropped`); a thread of its own hands what is queued to the SDK every
+SEND_EVERY_S, and the SDK keeps at most `message_backlog_size` messages per client and drops
+the oldest for a client that reads too slowly.
 
 Latching, as foxglove_bridge does for transient-local topics: every topic's last message, and
 every route (`/route`, `/route/geojson`, up to ROUTES_KEPT), is kept and sent again when a
@@ -29,9 +31,8 @@ Example (needs the `live` extra; port 0 picks a free one):
 from __future__ import annotations
 
 import argparse
-import contextlib
-import queue
 import threading
+import time
 from collections import deque
 from typing import Any
 
@@ -40,10 +41,10 @@ from rover_planner.common.errors import InputError
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765  # Foxglove's default for a WebSocket connection
 QUEUE_SIZE = 4096  # messages between the run and the SDK: ~2 s of a busy run's telemetry
+SEND_EVERY_S = 0.02  # how often the queue goes to the SDK: 50 Hz, faster than a viewer redraws
 ROUTES_KEPT = 64  # routes sent again to a late subscriber (the initial plan and the latest replans)
 KEPT = {"/route": ROUTES_KEPT, "/route/geojson": ROUTES_KEPT}  # messages kept per topic: 1 unless named here
 INSTALL_HINT = "needs the Foxglove SDK: pip install -e '.[live]'"
-_STOP = object()
 
 
 def live_address(text: str) -> tuple[str, int]:
@@ -77,11 +78,17 @@ class LiveView:
             import foxglove
         except ImportError:
             raise InputError("--live", None, "", INSTALL_HINT) from None
+        from foxglove.websocket import ServerListener
+
+        class Listener(ServerListener):  # the protocol's other callbacks: its defaults, which do nothing
+            def on_subscribe(listener, client: Any, channel: Any) -> None:
+                self._subscribed_to(channel.id)
+
         self._fox = foxglove
         self._context = foxglove.Context()  # our channels go to this server only, never the SDK's global sinks
         try:
             self._server = foxglove.start_server(name=name, host=host, port=port, context=self._context,
-                                                 server_listener=self)
+                                                 server_listener=Listener())
         except RuntimeError as e:
             raise InputError("--live", None, f"{host}:{port}", str(e).removeprefix("FoxgloveError: ")) from None
         self.host, self.port = host, self._server.port
@@ -90,8 +97,10 @@ class LiveView:
         self._channels: dict[str, Any] = {}
         self._topics: dict[int, str] = {}  # SDK channel id -> topic, for subscriptions
         self._latched: dict[str, deque[tuple[bytes, int]]] = {}
-        self._queue: queue.Queue[Any] = queue.Queue(queue_size)
-        self._closed = False
+        self._size = queue_size
+        self._queue: deque[tuple[str, bytes, int]] = deque()
+        self._resend: deque[str] = deque()  # topics subscribed to since the last send
+        self._stopping = threading.Event()
         self._subscribed = threading.Event()
         self._worker = threading.Thread(target=self._send_loop, name="live-view", daemon=True)
         self._worker.start()
@@ -109,39 +118,44 @@ class LiveView:
         channel = self._fox.Channel(topic, schema=schema_record, message_encoding="json", context=self._context,
                                     metadata=metadata)
         self._topics[channel.id()] = topic
-        self._channels[topic] = channel
+        # Its BaseChannel: log() without the wrapper's type dispatch, a quarter of the cost (our data is bytes).
+        self._channels[topic] = channel.base
 
     def publish(self, topic: str, data: bytes, t_ns: int, *, wait: bool = False) -> None:
         """Queue one JSON message on a declared topic, stamped `t_ns` (ns since the epoch). Never blocks
         unless `wait` (for a replay, which has no run to hold up): a full queue drops it and counts it."""
-        try:
-            self._queue.put((topic, data, t_ns), block=wait, timeout=1.0 if wait else None)
-        except queue.Full:
+        while wait and len(self._queue) >= self._size and self._worker.is_alive():
+            time.sleep(SEND_EVERY_S)
+        if len(self._queue) >= self._size:
             self.dropped += 1
+        else:
+            self._queue.append((topic, data, t_ns))
 
     def _send_loop(self) -> None:
-        while (item := self._queue.get()) is not _STOP:
-            topic, data, t_ns = item
-            if data is None:  # a subscription: the topic's kept messages again
-                for kept, t in list(self._latched.get(topic, ())):
-                    self._channels[topic].log(kept, log_time=t)
-                continue
-            self._channels[topic].log(data, log_time=t_ns)
+        while not self._stopping.wait(SEND_EVERY_S):
+            self._send_queued()
+        self._send_queued()
+
+    def _send_queued(self) -> None:
+        while self._resend:  # subscriptions: the topic's kept messages again
+            topic = self._resend.popleft()
+            for kept, t in self._latched.get(topic, ()):
+                self._channels[topic].log(kept, t)
+        while self._queue:
+            topic, data, t_ns = self._queue.popleft()
+            self._channels[topic].log(data, t_ns)
             self.forwarded += 1
             if topic not in self._latched:
                 self._latched[topic] = deque(maxlen=KEPT.get(topic, 1))
             self._latched[topic].append((data, t_ns))
 
-    def on_subscribe(self, client: Any, channel: Any) -> None:
-        """The SDK's listener: a client subscribed to `channel`; the topic's kept messages are sent again (from
-        the sending thread, after the SDK has finished the subscription)."""
+    def _subscribed_to(self, channel_id: int) -> None:
+        """A client subscribed (the SDK's thread): the topic's kept messages go again with the next send, after
+        the SDK has finished the subscription."""
         self._subscribed.set()
-        topic = self._topics.get(channel.id)
+        topic = self._topics.get(channel_id)
         if topic is not None:
-            try:
-                self._queue.put_nowait((topic, None, 0))
-            except queue.Full:
-                self.dropped += 1
+            self._resend.append(topic)
 
     def wait_for_subscriber(self, timeout_s: float | None = None) -> bool:
         """Wait until a client has subscribed to a topic (at most `timeout_s`; None: until then); whether one has.
@@ -150,12 +164,10 @@ class LiveView:
 
     def close(self) -> None:
         """Send what is queued (waiting at most a few seconds), then stop the server (idempotent)."""
-        if self._closed:
+        if self._stopping.is_set():
             return
-        self._closed = True
-        with contextlib.suppress(queue.Full):  # a sender stuck that long: the daemon thread ends with us
-            self._queue.put(_STOP, timeout=5.0)
-        self._worker.join(timeout=5.0)
+        self._stopping.set()
+        self._worker.join(timeout=5.0)  # a sender stuck longer: the daemon thread ends with the process
         self._server.stop()
 
     def summary(self) -> str:

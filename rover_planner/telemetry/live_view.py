@@ -110,13 +110,12 @@ class LiveView:
         """What to give Foxglove's "Open connection" (Foxglove WebSocket)."""
         return f"ws://{self.host}:{self.port}"
 
-    def declare(self, topic: str, schema_name: str, schema: bytes, metadata: dict[str, str] | None = None) -> None:
+    def declare(self, topic: str, schema_name: str, schema: bytes) -> None:
         """Advertise `topic` (JSON messages, `schema` a JSON Schema named `schema_name`); again: nothing."""
         if topic in self._channels:
             return
         schema_record = self._fox.Schema(name=schema_name, encoding="jsonschema", data=schema)
-        channel = self._fox.Channel(topic, schema=schema_record, message_encoding="json", context=self._context,
-                                    metadata=metadata)
+        channel = self._fox.Channel(topic, schema=schema_record, message_encoding="json", context=self._context)
         self._topics[channel.id()] = topic
         # Its BaseChannel: log() without the wrapper's type dispatch, a quarter of the cost (our data is bytes).
         self._channels[topic] = channel.base

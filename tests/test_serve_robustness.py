@@ -7,16 +7,21 @@ import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 
+from conftest import MISSIONS
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl_harness import FLOODER, command, in_thread, simulator_thread, wall_mission
 
+from rover_planner.mavlink.lockstep import LockStep
 from rover_planner.mavlink.rate_limit import RateLimit
+from rover_planner.mavlink.vehicle_commands import connect, wait_vehicle
 from rover_planner.mission.geo import enu_to_geo
-from rover_planner.mission.schema import Mission
+from rover_planner.mission.schema import Mission, load_mission
+from rover_planner.operations.mission_runner import MissionRun
 from rover_planner.operations.service import PlannerService
-from rover_planner.operations.sitl_process import free_udp_port
+from rover_planner.operations.sitl_process import SitlProcess, free_udp_port
 from sitl_stub.link import Impairment
 from sitl_stub.sim import Simulator
 
@@ -121,3 +126,33 @@ def test_a_flooding_ground_station_is_limited_and_the_others_still_served():
     assert texts == ["flood on gcs link 0: frames dropped"]  # once
     assert dropped.get(0, 0) > 0 and 1 not in dropped  # only the flooding link lost frames
     assert misrouted == 0  # the vehicle's answers to the flooder (sysid 66) went to its link alone
+
+
+def test_a_rover_waiting_for_its_next_mission_has_not_stalled():
+    """Goal after goal, as serve and the soak drive it: between a mission the vehicle completed and the
+    next one started (an upload over a lossy link takes seconds), the rover holds still in AUTO. That is
+    waiting, not pushing against something unseen: no collision, and the next goal is driven. (The soak
+    counted one at most goals it reached before this was told apart.) Lock-stepped: simulated seconds."""
+    mission = load_mission(MISSIONS / "paper_setup1.yaml")
+    sitl = SitlProcess(MISSIONS / "paper_setup1.yaml", None)
+    conn = connect(sitl.url)
+    try:
+        LockStep(conn)
+        vehicle = wait_vehicle(conn, 20)
+        run = MissionRun(conn, vehicle, replace(mission, goals=[]), mission.planner, mission.grid.blocked,
+                         show=lambda text: None, timeout_s=120)
+        run.prepare()
+        run.go_to([(7, 0)])  # waits for the booting vehicle, arms it
+        assert run.follow(60)
+        run.goals = [(0, 9)]  # the next goal is known, its mission not yet started: wait 5 s of the vehicle's time
+        waited_from = run.sim_time_s
+        while run.sim_time_s - waited_from < 5.0:
+            conn.recv_match(blocking=True, timeout=1.0)
+        run.go_to([(0, 9)])
+        assert run.follow(60)
+        run.go_to([(0, 9)])  # where it stands: a route of no waypoints, the goal reached as it is
+        assert run.follow(60)
+    finally:
+        conn.close()
+        sitl.stop()
+    assert run.summary.collisions == 0 and run.summary.waypoints_reached[-1] == (0, 9)

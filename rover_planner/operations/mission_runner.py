@@ -250,10 +250,12 @@ class MissionRun:
 
     def go_to(self, goals: list[tuple[int, int]]) -> None:
         """New goals: once the vehicle is ready, plan from where the rover is, upload, start the route at
-        item 1, arm if it is not, AUTO."""
+        item 1, arm if it is not, AUTO. Goals at the front that are the rover's own cell are reached as they are."""
         self.goals = list(goals)
         try:
             wait_ready(self.conn, self.vehicle, self.ready_timeout_s, show=self._line)
+            if self._reached_where_it_stands():
+                return
             self.plan_and_upload()
             self._start_route()
             if not self.armed:
@@ -618,7 +620,10 @@ class MissionRun:
         here = (self.sim_time_s, *self.position, self.heading or 0.0)
         moving = self.still is not None and (math.dist(here[1:3], self.still[1:3]) > STALL_MOVE_M or
                                             abs((here[3] - self.still[3] + 180.0) % 360.0 - 180.0) > STALL_TURN_DEG)
-        if self.still is None or moving or self.mode != ROVER_MODES["AUTO"] or not self.armed or self.done:
+        # A completed mission holds the rover still in AUTO until the next one is uploaded and started (an
+        # upload over a lossy link takes seconds): waiting, not stalled.
+        if self.still is None or moving or self.mode != ROVER_MODES["AUTO"] or not self.armed or self.done or \
+                self.complete:
             self.still = here
             return
         if here[0] - self.still[0] >= STALL_S and not self.collided:
@@ -706,6 +711,8 @@ class MissionRun:
     def _replan(self, resume: bool) -> None:
         """Replan and upload; AUTO again after a collision (the vehicle holds), or if the old route ran out
         while the new one was on its way (the vehicle ended its mission in HOLD)."""
+        if self._reached_where_it_stands():
+            return
         self.summary.replans += 1
         self.plan_and_upload()
         self._start_route()
@@ -715,6 +722,14 @@ class MissionRun:
             set_mode(self.conn, self.vehicle, "AUTO")
             self.mode = ROVER_MODES["AUTO"]
 
+    def _reached_where_it_stands(self) -> bool:
+        """Goals at the front that are the rover's own cell are reached as they are (a route there has no
+        waypoints to upload); whether none are left."""
+        here = self._here()
+        while self.goals and self.goals[0] == here:
+            self.summary.waypoints_reached.append(self.goals.pop(0))
+        return self.done
+
     def _passed(self, msg: Any) -> None:
         """A lost MISSION_ITEM_REACHED must not lose a goal: the vehicle's MISSION_CURRENT past a goal's
         item (or its mission complete), with the rover within WP_RADIUS of it, counts as reaching it."""
@@ -722,7 +737,7 @@ class MissionRun:
             return  # another mission's progress (or a vehicle that does not say)
         complete = getattr(msg, "mission_state", 0) == mavlink.MISSION_STATE_COMPLETE
         self.complete = complete
-        last = len(self.route.marks) - 1 if complete else msg.seq - 1
+        last = len(self.route.marks) - 1 if complete else min(msg.seq - 1, len(self.route.marks) - 1)
         radius = self.mission.vehicle.acceptance_radius_m(self.res)
         for seq in range(1, last + 1):
             cell = self.route.cells[self.route.marks[seq]]

@@ -751,6 +751,10 @@ class MissionRun:
         if self.route is None or not 1 <= seq < len(self.route.marks):
             return
         cell = tuple(int(v) for v in self.route.cells[self.route.marks[seq]])
+        if seq == len(self.route.marks) - 1:
+            # Its last item reached, the vehicle's mission is complete (ArduPilot says so in MISSION_CURRENT
+            # a moment later, or never if that is lost): the next route must take it out of AUTO to start.
+            self.complete = True
         if not self.summary.waypoints_reached or self.summary.waypoints_reached[-1] != cell:
             self.summary.waypoints_reached.append(cell)
         if self.goals and cell == self.goals[0]:

@@ -21,6 +21,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from sitl_harness import hears_ctrl_c
+
 BINARY = os.environ.get("ROVER_PLANNER_ARDUROVER", "")
 VEHICLE_URL = "tcp:127.0.0.1:5760"
 
@@ -70,7 +72,7 @@ def _inside(spec: dict[str, Any]) -> None:
 def _step(step: dict[str, Any], mavutil: Any) -> dict[str, Any]:
     argv = [sys.executable, "-m", "rover_planner", *step["argv"]]
     t0 = time.monotonic()
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=hears_ctrl_c)
     result: dict[str, Any] = {"argv": step["argv"], "stop_s": None}
     head = ""
     if step.get("goto") is not None:  # serve: a go-to from a ground station, then SIGTERM

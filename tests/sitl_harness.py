@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 import threading
@@ -239,3 +240,10 @@ def serving(mission_file: Path, vehicle_port: int, *log: str, gcs_sysid: int = 2
                 service.kill()
                 service.wait(timeout=10)
         gcs.close()
+
+
+def hears_ctrl_c() -> None:
+    """A Popen preexec_fn: SIGINT handled as from a terminal. A shell starts background jobs with SIGINT
+    ignored and a child inherits that, so a suite run in the background would otherwise test a planner that
+    cannot hear Ctrl-C."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

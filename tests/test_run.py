@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 from conftest import MISSIONS
-from sitl_harness import WALL_MISSION, simulator_thread, wall_mission
+from sitl_harness import WALL_MISSION, hears_ctrl_c, simulator_thread, wall_mission
 
 from rover_planner.telemetry.log_analysis import analyse
 from rover_planner.telemetry.log_reader import LogReader
@@ -100,7 +100,8 @@ def test_ctrl_c_holds_the_rover_before_the_link_closes(tmp_path, sig):
     with simulator_thread(wall_mission(), speedup=1.0) as sim:
         proc = subprocess.Popen([sys.executable, "-m", "rover_planner", "run", str(path),
                                  "--connect", f"udpout:127.0.0.1:{sim.link.address[1]}", "--no-log"],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                preexec_fn=hears_ctrl_c)
         try:
             deadline = time.monotonic() + 60
             while sim.mode != AUTO and time.monotonic() < deadline:

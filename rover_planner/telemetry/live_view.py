@@ -15,10 +15,11 @@ the oldest for a client that reads too slowly.
 
 Latching, as foxglove_bridge does for transient-local topics: every topic's last message, and
 every route (`/route`, `/route/geojson`, up to ROUTES_KEPT), is kept and sent again when a
-client subscribes, so a viewer that connects late sees the map, the routes and the vehicle's
-state at once (and a MAVLink topic's first message, sent as it is advertised, before anyone
-could subscribe, still reaches the viewer). The SDK sends to a server's clients, not to one of
-them, so clients already subscribed get those messages a second time.
+client subscribes (and once more RESEND_AGAIN_S later), so a viewer that connects late sees
+the map, the routes and the vehicle's state at once (and a MAVLink topic's first message,
+sent as it is advertised, before anyone could subscribe, still reaches the viewer). The SDK
+sends to a server's clients, not to one of them, so clients already subscribed get those
+messages again.
 
 Example (needs the `live` extra; port 0 picks a free one):
     >>> view = LiveView("127.0.0.1", 0)
@@ -42,6 +43,9 @@ DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765  # Foxglove's default for a WebSocket connection
 QUEUE_SIZE = 4096  # messages between the run and the SDK: ~2 s of a busy run's telemetry
 SEND_EVERY_S = 0.02  # how often the queue goes to the SDK: 50 Hz, faster than a viewer redraws
+# The SDK calls on_subscribe before the subscription is in place, and how long it takes to be depends on the
+# load: a topic's kept messages go at the next send, and once more this much later (a duplicate at worst).
+RESEND_AGAIN_S = 0.5
 ROUTES_KEPT = 64  # routes sent again to a late subscriber (the initial plan and the latest replans)
 KEPT = {"/route": ROUTES_KEPT, "/route/geojson": ROUTES_KEPT}  # messages kept per topic: 1 unless named here
 INSTALL_HINT = "needs the Foxglove SDK: pip install -e '.[live]'"
@@ -99,7 +103,7 @@ class LiveView:
         self._latched: dict[str, deque[tuple[bytes, int]]] = {}
         self._size = queue_size
         self._queue: deque[tuple[str, bytes, int]] = deque()
-        self._resend: deque[str] = deque()  # topics subscribed to since the last send
+        self._resend: deque[tuple[float, str]] = deque()  # (when, topic): kept messages due again
         self._stopping = threading.Event()
         self._subscribed = threading.Event()
         self._worker = threading.Thread(target=self._send_loop, name="live-view", daemon=True)
@@ -134,10 +138,16 @@ class LiveView:
         while not self._stopping.wait(SEND_EVERY_S):
             self._send_queued()
         self._send_queued()
+        # Closing: a viewer that subscribed a moment ago still gets the kept messages due to it.
+        until = time.monotonic() + RESEND_AGAIN_S + SEND_EVERY_S
+        while self._resend and time.monotonic() < until:
+            time.sleep(SEND_EVERY_S)
+            self._send_queued()
 
     def _send_queued(self) -> None:
-        while self._resend:  # subscriptions: the topic's kept messages again
-            topic = self._resend.popleft()
+        now = time.monotonic()
+        while self._resend and self._resend[0][0] <= now:  # subscriptions: the topic's kept messages again
+            topic = self._resend.popleft()[1]
             for kept, t in self._latched.get(topic, ()):
                 self._channels[topic].log(kept, t)
         while self._queue:
@@ -154,7 +164,8 @@ class LiveView:
         self._subscribed.set()
         topic = self._topics.get(channel_id)
         if topic is not None:
-            self._resend.append(topic)
+            now = time.monotonic()
+            self._resend.extend(((now, topic), (now + RESEND_AGAIN_S, topic)))
 
     def wait_for_subscriber(self, timeout_s: float | None = None) -> bool:
         """Wait until a client has subscribed to a topic (at most `timeout_s`; None: until then); whether one has.

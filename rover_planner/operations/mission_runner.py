@@ -133,10 +133,6 @@ class MissionRun:
         self.known = known.copy()
         # Kept up to date around each new obstacle, not recomputed for the whole map per report.
         self.inflated = inflate(self.known, mission.vehicle.radius_m / mission.grid.resolution)
-        # The lidar fusion's compiled kernels loaded now (~60 ms from numba's cache), not at the first report,
-        # where the drive would stall for it.
-        points = obstacle_points(0.5, 0.5, 0.0, np.array([10]), 5.0, 0.0, 10, 100, True)
-        cells_hit(points[off_known(points, np.zeros((1, 1), dtype=bool), 1.0, SENSING_TOLERANCE_M)], 1.0, (1, 1))
         self.link_timeout_s = link_timeout_s  # give up after this long without the vehicle
         self.link_lost = False
         self.items: list[Any] = []  # the mission as last uploaded

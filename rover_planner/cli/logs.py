@@ -127,3 +127,27 @@ def cmd_import_tlog(args: argparse.Namespace) -> int:
     if n == 0:
         print(f"rover-planner: warning: {args.tlog} holds no MAVLink frames", file=sys.stderr)
     return 0
+
+
+def cmd_logs_index(args: argparse.Namespace) -> int:
+    from rover_planner.operations.log_index import index_logs
+
+    if args.workers is not None and args.workers < 1:
+        raise InputError("logs index", "--workers", args.workers, "must be at least 1")
+    t0 = time.monotonic()
+    rows = index_logs(args.logdir, args.out, args.workers)
+    bad = [r for r in rows if r["error"]]
+    for r in bad:
+        print(f"rover-planner: warning: {r['path']}: {r['error']}", file=sys.stderr)
+    print(f"indexed {len(rows)} logs ({len(bad)} unreadable) into {args.out} in {time.monotonic() - t0:.1f} s",
+          file=sys.stderr)
+    return 0
+
+
+def cmd_logs_query(args: argparse.Namespace) -> int:
+    from rover_planner.operations.sweep_sql import print_query
+
+    if not Path(args.index).is_file():
+        raise InputError(args.index, None, "", "no such logs index (write one with `logs index`)")
+    print(print_query({"logs": Path(args.index)}, args.sql, args.format))
+    return 0

@@ -17,10 +17,12 @@ import math
 import signal
 import sys
 from collections.abc import Callable, Sequence
+from typing import Any
 
 from rover_planner import __version__
-from rover_planner.cli.logs import cmd_import_tlog, cmd_layout, cmd_replay
+from rover_planner.cli.logs import cmd_import_tlog, cmd_layout, cmd_logs_index, cmd_logs_query, cmd_replay
 from rover_planner.cli.plan import cmd_plan
+from rover_planner.cli.sweep import cmd_sweep, cmd_sweep_report
 from rover_planner.cli.vehicle import cmd_compare, cmd_run, cmd_serve, cmd_upload
 from rover_planner.common.cli_parser import OneLineParser
 from rover_planner.common.errors import RoverPlannerError
@@ -158,7 +160,50 @@ def build_parser() -> argparse.ArgumentParser:
     imp = sub.add_parser("import-tlog", help="convert a MAVLink telemetry log (.tlog) to an MCAP log")
     imp.add_argument("tlog", help="MAVProxy / QGroundControl .tlog file")
     imp.add_argument("out", metavar="OUT.mcap", help="the MCAP log to write")
+    _sweep_parsers(sub)
+    _logs_parsers(sub)
     return parser
+
+
+def _sql_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--format", choices=("table", "csv", "json"), default="table",
+                   help="how --sql prints its result (default: an aligned table)")
+
+
+def _sweep_parsers(sub: Any) -> None:
+    sw = sub.add_parser("sweep", help="run a sweep spec's cases on local processes or Ray; rows to Parquet "
+                                      "(`sweep report RESULTS` tabulates them)")
+    sw.add_argument("spec", metavar="SPEC.yaml", help="the sweep spec (docs/sweep.md)")
+    sw.add_argument("--out", required=True, metavar="RESULTS", help="the results folder (resumed if it exists)")
+    sw.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: the CPU count)")
+    sw.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS",
+                    help="run the cases as Ray tasks: on the cluster at ADDRESS (auto: the running one), or "
+                         "without ADDRESS on a Ray instance started here (needs the cluster extra)")
+    sw.add_argument("--logs", action="store_true", help="keep each drive's MCAP log in RESULTS/logs")
+    sw.add_argument("--retry-failed", action="store_true", help="run again the cases whose row has an error")
+    rep = sub.add_parser("sweep-report", prog="rover-planner sweep report",
+                         help="`sweep report RESULTS`: per-axis tables and a PNG, or --sql over the rows")
+    rep.add_argument("results", metavar="RESULTS", help="a sweep's results folder")
+    rep.add_argument("--baseline", default="astar", help="the algorithm ratios are taken against (default astar)")
+    rep.add_argument("--png", metavar="FILE", help="the plot (default: RESULTS/report.png)")
+    rep.add_argument("--md", metavar="FILE", help="also write the tables as Markdown")
+    rep.add_argument("--sql", metavar="QUERY", help="run this DuckDB query instead; the rows are the table `cases`")
+    _sql_options(rep)
+
+
+def _logs_parsers(sub: Any) -> None:
+    logs = sub.add_parser("logs", help="many MCAP logs as one Parquet table: `logs index`, `logs query`")
+    verbs = logs.add_subparsers(dest="logs_command", required=True, parser_class=OneLineParser)
+    idx = verbs.add_parser("index", help="one row per MCAP log under LOGDIR: replay --json's figures, mission, "
+                                         "vehicle, time")
+    idx.add_argument("logdir", metavar="LOGDIR", help="a folder searched for *.mcap (subfolders too)")
+    idx.add_argument("--out", required=True, metavar="FILE.parquet", help="the index to write")
+    idx.add_argument("--workers", type=int, metavar="N", help="logs read in parallel (default: the CPU count)")
+    q = verbs.add_parser("query", help="run a DuckDB query over a logs index; the rows are the table `logs`")
+    q.add_argument("index", metavar="FILE.parquet", help="written by `logs index`")
+    q.add_argument("--sql", required=True, metavar="QUERY", help="e.g. \"SELECT log FROM logs WHERE "
+                                                                 "min_clearance_m < 0.1\"")
+    _sql_options(q)
 
 
 def _link_options(p: argparse.ArgumentParser) -> None:
@@ -193,7 +238,10 @@ def _interrupt(*_: object) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run `rover-planner` with `argv` (default: sys.argv); returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    given = list(sys.argv[1:] if argv is None else argv)
+    if given[:2] == ["sweep", "report"]:  # `sweep SPEC` and `sweep report RESULTS` share the word
+        given = ["sweep-report", *given[2:]]
+    args = parser.parse_args(given)
     args.argv = ["rover-planner", *(sys.argv[1:] if argv is None else argv)]
     if getattr(args, "compare", False) and not args.png:
         parser.error("--compare draws on the --png image; give --png FILE too")
@@ -209,12 +257,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("--speedup sets the simulator run starts; a vehicle named by --connect keeps its own clock")
     if args.command == "run" and args.lockstep and not args.connect:
         parser.error("--lockstep is for a vehicle named by --connect (the simulator run starts is lock-stepped)")
-    if args.command in ("run", "upload", "compare"):
+    if args.command in ("run", "upload", "compare", "sweep"):
         # `timeout`, systemd and docker stop send SIGTERM: stop as on Ctrl-C (HOLD, logs closed, summary written).
         signal.signal(signal.SIGTERM, _interrupt)
     try:
         return {"plan": cmd_plan, "upload": cmd_upload, "run": cmd_run, "serve": cmd_serve, "replay": cmd_replay,
-                "import-tlog": cmd_import_tlog, "compare": cmd_compare, "layout": cmd_layout}[args.command](args)
+                "import-tlog": cmd_import_tlog, "compare": cmd_compare, "layout": cmd_layout, "sweep": cmd_sweep,
+                "sweep-report": cmd_sweep_report,
+                "logs": {"index": cmd_logs_index, "query": cmd_logs_query}.get(getattr(args, "logs_command", ""))
+                }[args.command](args)
     except RoverPlannerError as e:
         print(f"rover-planner: error: {e}", file=sys.stderr)
         return e.exit_code

@@ -26,7 +26,7 @@ from rover_planner.mission.schema import Mission, load_mission
 from rover_planner.operations.drive import DriveOptions, drive
 from rover_planner.operations.mission_runner import known_grid
 from rover_planner.planning.grid import GridMap
-from rover_planner.telemetry.log_analysis import analyse
+from rover_planner.telemetry.log_analysis import LogAnalysis, analyse
 from rover_planner.telemetry.recorder import Recorder
 from rover_planner.telemetry.run_log import RunLog
 
@@ -85,9 +85,9 @@ def plan_figures(row: CompareRow, mission: Mission, known: str, repeats: int) ->
 
 
 def drive_figures(row: CompareRow, mission: Mission, path: Path, known: str, options: DriveOptions,
-                  log_path: Path, live: LiveView | None = None) -> None:
+                  log_path: Path, live: LiveView | None = None) -> LogAnalysis:
     """Drive the mission with `row.algorithm`; the run's and its log's figures into `row` (`live`: streamed there
-    as it is recorded)."""
+    as it is recorded). Returns the log's analysis, for figures beyond the row's (a sweep's)."""
     rec = Recorder(log_path, live=live)
     log = RunLog(rec, mission)
     log.session("compare", ["rover-planner", "compare", str(path), "--algorithm", row.algorithm])
@@ -110,6 +110,7 @@ def drive_figures(row: CompareRow, mission: Mission, path: Path, known: str, opt
         row.travel_s, row.replans, row.collisions, row.replan_ms = a.sim_s, a.replans, a.collisions, sum(
             a.planning_ms)
         row.violations = a.clearance_violations
+    return a
 
 
 def compare(paths: list[Path], algorithms: list[str], known: str = "none", options: DriveOptions = DriveOptions(),

@@ -41,6 +41,7 @@ class DriveOptions:
     ready_timeout_s: float = 60.0  # for the vehicle to boot and find its position
     arm_timeout_s: float = 60.0  # for its arming checks to pass
     signing_key: bytes | None = None  # sign the link (and the simulator started, with the same key)
+    sitl_args: tuple[str, ...] = ()  # more arguments for the started simulator (link impairments: --loss, --seed)
 
 
 def vehicle_link(url: str, gcs_sysid: int, wait_s: float, rec: Recorder | None,
@@ -68,7 +69,8 @@ def vehicle_link(url: str, gcs_sysid: int, wait_s: float, rec: Recorder | None,
 def drive(mission: Mission, mission_path: Path, settings: PlannerSettings, known: str, log: RunLog,
           options: DriveOptions = DriveOptions(), show: Callable[[str], None] | None = None) -> RunSummary:
     """Plan, upload, arm, AUTO and follow `mission` to its last goal, replanning on what the rover sees."""
-    sitl = None if options.connect_url else SitlProcess(mission_path, options.speedup, signing_key=options.signing_key)
+    sitl = None if options.connect_url else SitlProcess(mission_path, options.speedup, list(options.sitl_args),
+                                                            signing_key=options.signing_key)
     url = options.connect_url or sitl.url  # type: ignore[union-attr]
     stepped = options.lockstep if options.connect_url else options.speedup is None
     conn = None

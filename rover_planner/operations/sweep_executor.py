@@ -1,0 +1,133 @@
+"""Where a sweep's cases run: local worker processes (the default, nothing more to install) or Ray tasks.
+
+Both take the cases and yield each `CaseResult` as it finishes, in whatever order; the caller writes the
+rows, so workers need no access to the results folder (a Ray node writes nothing of its own). A worker
+that dies, or a task Ray loses, is that case's error row.
+
+Each worker loads the compiled planner core once (`warm_up`) and starts one simulator per case on a free
+loopback port of its own machine, so cases never share a socket.
+
+Example:
+    >>> PoolExecutor(2).describe()
+    '2 local worker processes'
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from typing import Any, Protocol
+
+from rover_planner.common.errors import RoverPlannerError
+from rover_planner.operations.sweep_case import CaseResult, failed_row, run_case
+from rover_planner.operations.sweep_spec import Case
+
+
+class Executor(Protocol):
+    def describe(self) -> str: ...
+
+    def run(self, cases: Sequence[Case], keep_logs: bool) -> Iterator[CaseResult]: ...
+
+
+def _worker_start() -> None:
+    from rover_planner.planning.planner import warm_up
+
+    warm_up()
+
+
+def _checked(case: Case, keep_log: bool) -> CaseResult:
+    """`run_case`, and the row checked to belong to `case` (what a worker sends back is matched by id)."""
+    result = run_case(case, keep_log)
+    assert result.row["case_id"] == case.case_id
+    return result
+
+
+class PoolExecutor:
+    """`workers` local processes (spawned, so a worker starts clean of the parent's threads and sockets)."""
+
+    def __init__(self, workers: int | None = None) -> None:
+        self.workers = workers or os.cpu_count() or 1
+
+    def describe(self) -> str:
+        return f"{self.workers} local worker process{'es' if self.workers != 1 else ''}"
+
+    def run(self, cases: Sequence[Case], keep_logs: bool) -> Iterator[CaseResult]:
+        if not cases:
+            return
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_worker_start) as pool:
+            todo = list(cases)
+            running: dict[Future[CaseResult], Case] = {}
+            try:
+                while todo or running:
+                    # Keep a few cases queued per worker, not all: a broken pool then loses none unrun.
+                    while todo and len(running) < 2 * self.workers:
+                        case = todo.pop(0)
+                        running[pool.submit(_checked, case, keep_logs)] = case
+                    finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                    for future in finished:
+                        case = running.pop(future)
+                        try:
+                            yield future.result()
+                        except Exception as e:  # the worker died (BrokenProcessPool) or the result did not pickle
+                            yield CaseResult(failed_row(case, e))
+            finally:
+                for future in running:
+                    future.cancel()
+
+
+class RayExecutor:
+    """Ray tasks, one case each (one CPU each), on the cluster at `address` (`auto`: the running one;
+    None: a Ray instance started here, `ray_init` its `ray.init` arguments)."""
+
+    def __init__(self, address: str | None = None, **ray_init: Any) -> None:
+        self.address = address
+        self.ray_init = ray_init
+
+    def describe(self) -> str:
+        return f"Ray at {self.address}" if self.address else "a local Ray instance"
+
+    def _ray(self) -> Any:
+        try:
+            import ray
+        except ImportError:
+            raise RoverPlannerError("--ray needs Ray: pip install 'rover-planner[cluster]'") from None
+        if not ray.is_initialized():
+            try:
+                ray.init(address=self.address, log_to_driver=False, **self.ray_init)
+            except ConnectionError as e:
+                raise RoverPlannerError(f"cannot reach the Ray cluster at {self.address}: {e}") from None
+        return ray
+
+    def run(self, cases: Sequence[Case], keep_logs: bool) -> Iterator[CaseResult]:
+        if not cases:
+            return
+        ray = self._ray()
+        task = ray.remote(num_cpus=1, max_retries=0)(_ray_case)
+        pending = {task.remote(case, keep_logs): case for case in cases}
+        try:
+            while pending:
+                done, _ = ray.wait(list(pending), num_returns=1)
+                for ref in done:
+                    case = pending.pop(ref)
+                    try:
+                        yield ray.get(ref)
+                    except Exception as e:  # the task's worker died, or its node left the cluster
+                        yield CaseResult(failed_row(case, e))
+        finally:
+            for ref in pending:
+                ray.cancel(ref, force=True)
+
+
+_warm = False
+
+
+def _ray_case(case: Case, keep_log: bool) -> CaseResult:
+    """A Ray task: Ray keeps its worker processes, so the core is loaded once per worker."""
+    global _warm
+    if not _warm:
+        _worker_start()
+        _warm = True
+    return _checked(case, keep_log)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import socket
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any, Protocol
@@ -95,6 +96,7 @@ class RayExecutor:
         except ImportError:
             raise RoverPlannerError("--ray needs Ray: pip install 'rover-planner[cluster]'") from None
         if not ray.is_initialized():
+            _reachable(self.address)
             try:
                 ray.init(address=self.address, log_to_driver=False, **self.ray_init)
             except ConnectionError as e:
@@ -119,6 +121,19 @@ class RayExecutor:
         finally:
             for ref in pending:
                 ray.cancel(ref, force=True)
+
+
+def _reachable(address: str | None, timeout_s: float = 5.0) -> None:
+    """Fail in seconds, in one line, where a cluster's HOST:PORT does not answer: Ray itself retries for
+    minutes, printing as it goes."""
+    if not address or address == "auto" or "://" in address or ":" not in address:
+        return
+    host, _, port = address.rpartition(":")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except (OSError, ValueError) as e:
+        raise RoverPlannerError(f"cannot reach the Ray cluster at {address}: {getattr(e, 'strerror', None) or e}"
+                                ) from None
 
 
 _warm = False

@@ -3,7 +3,8 @@
 Every RoverPlannerError becomes one line on stderr and its exit code (2 bad
 input, 3 no route); nothing the user did wrong prints a traceback. Each
 subcommand's handler lives beside the others of its kind: plan.py (plan),
-vehicle.py (upload, run, serve, compare), logs.py (replay, import-tlog).
+vehicle.py (upload, run, serve, compare), logs.py (replay, import-tlog, logs index/query),
+sweep.py (sweep, sweep report).
 
 Example:
     >>> main(["plan", "no-such-mission.yaml"])

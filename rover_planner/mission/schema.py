@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from rover_planner.common.errors import MissionError
+from rover_planner.common.errors import InputError, MissionError
 from rover_planner.mission.geo import GeoPoint
 from rover_planner.mission.map_files import load_movingai, load_ros_map, parse_ascii
 from rover_planner.planning.grid import MAX_CELLS, GridMap
@@ -52,25 +52,28 @@ class Mission:
     files: list[Path] = field(default_factory=list)
 
 
-class _Reader:
-    """Typed access to a YAML mapping that names the file and dotted field in every error."""
+class FieldReader:
+    """Typed access to a YAML mapping that names the file and dotted field in every error (`error`: the
+    class raised; sweep specs read with it too)."""
+
+    error: type[InputError] = MissionError
 
     def __init__(self, source: str, data: Any, where: str, allowed: set[str]) -> None:
         self.source = source
         self.where = where
         if not isinstance(data, dict):
-            raise MissionError(source, where or None, _show(data), "must be a mapping")
+            raise self.error(source, where or None, _show(data), "must be a mapping")
         for key in data:
             if key not in allowed:
-                raise MissionError(source, self.at(str(key)), _show(data[key]),
-                                   f"unknown field; expected one of {', '.join(sorted(allowed))}")
+                raise self.error(source, self.at(str(key)), _show(data[key]),
+                                 f"unknown field; expected one of {', '.join(sorted(allowed))}")
         self.data = data
 
     def at(self, key: str) -> str:
         return f"{self.where}.{key}" if self.where else key
 
-    def fail(self, key: str, reason: str) -> MissionError:
-        return MissionError(self.source, self.at(key), _show(self.data.get(key)), reason)
+    def fail(self, key: str, reason: str) -> InputError:
+        return self.error(self.source, self.at(key), _show(self.data.get(key)), reason)
 
     def has(self, key: str) -> bool:
         return key in self.data
@@ -109,8 +112,8 @@ class _Reader:
             raise self.fail(key, f"must be one of {', '.join(choices)}")
         return value
 
-    def sub(self, key: str, allowed: set[str]) -> _Reader:
-        return _Reader(self.source, self.data.get(key, {}), self.at(key), allowed)
+    def sub(self, key: str, allowed: set[str]) -> FieldReader:
+        return FieldReader(self.source, self.data.get(key, {}), self.at(key), allowed)
 
 
 def _show(value: Any) -> str:
@@ -120,7 +123,7 @@ def _show(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _points(r: _Reader, key: str, value: Any, count: int | None) -> list[tuple[float, float]]:
+def _points(r: FieldReader, key: str, value: Any, count: int | None) -> list[tuple[float, float]]:
     ok = isinstance(value, list) and (count is None or len(value) == count) and all(
         isinstance(p, list) and len(p) == 2
         and all(isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v) for v in p)
@@ -133,7 +136,7 @@ def _points(r: _Reader, key: str, value: Any, count: int | None) -> list[tuple[f
     return [(float(x), float(y)) for x, y in value]
 
 
-def _obstacle_mask(r: _Reader, items: Any, shape: tuple[int, int], where: str) -> np.ndarray:
+def _obstacle_mask(r: FieldReader, items: Any, shape: tuple[int, int], where: str) -> np.ndarray:
     if not isinstance(items, list):
         raise MissionError(r.source, where, _show(items), "must be a list of shapes")
     mask = np.zeros(shape, dtype=bool)
@@ -154,7 +157,7 @@ def _obstacle_mask(r: _Reader, items: Any, shape: tuple[int, int], where: str) -
                 raise MissionError(r.source, key, _show(value), "a polygon needs at least 3 points")
             mask |= polygon_mask(shape, pts)
         elif kind == "circle":
-            c = _Reader(r.source, value, key, {"center", "radius"})
+            c = FieldReader(r.source, value, key, {"center", "radius"})
             if "center" not in c.data:
                 raise c.fail("center", "is required: [x, y] in cells")
             centre = _points(r, f"{key}.center", [c.data["center"]], 1)[0]
@@ -167,7 +170,7 @@ def _obstacle_mask(r: _Reader, items: Any, shape: tuple[int, int], where: str) -
 _MAP_FIELDS = {"size", "ascii", "file", "resolution", "unknown", "obstacles"}
 
 
-def _load_map(r: _Reader, base: Path, resolution_hint: float | None) -> tuple[np.ndarray, float, list[Path]]:
+def _load_map(r: FieldReader, base: Path, resolution_hint: float | None) -> tuple[np.ndarray, float, list[Path]]:
     """The occupancy of a `map` (or `world`) section and its resolution."""
     sources = [k for k in ("size", "ascii", "file") if r.has(k)]
     if len(sources) != 1:
@@ -211,7 +214,7 @@ def _load_map(r: _Reader, base: Path, resolution_hint: float | None) -> tuple[np
     return blocked, resolution, files
 
 
-def _cell(r: _Reader, key: str, value: Any, grid: GridMap) -> Cell:
+def _cell(r: FieldReader, key: str, value: Any, grid: GridMap) -> Cell:
     if not (isinstance(value, list) and len(value) == 2 and all(isinstance(v, int) and not isinstance(v, bool)
                                                                  for v in value)):
         raise MissionError(r.source, key, _show(value), "must be a cell [x, y] of whole numbers")
@@ -239,7 +242,7 @@ def parse_mission(text: str, source: str, base: Path | None = None) -> Mission:
         raise MissionError(source, where, "", f"not valid YAML: {detail}") from None
     if data is None:
         raise MissionError(source, None, "", "the file is empty; a mission needs origin, map, start and goal")
-    r = _Reader(source, data, "", _TOP_FIELDS)
+    r = FieldReader(source, data, "", _TOP_FIELDS)
 
     o = r.sub("origin", {"lat", "lon", "alt"})
     if not r.has("origin"):

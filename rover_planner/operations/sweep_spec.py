@@ -34,7 +34,7 @@ from typing import Any
 import yaml
 
 from rover_planner.common.errors import InputError, RoverPlannerError
-from rover_planner.mission.schema import load_mission
+from rover_planner.mission.schema import FieldReader, load_mission
 from rover_planner.mission.world_gen import SHAPES, WorldRecipe, hidden_obstacles, mission_document
 from rover_planner.planning.settings import ALGORITHMS
 
@@ -111,23 +111,12 @@ def _show(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-class _Fields:
+class _Fields(FieldReader):
     """A mapping of the spec, each error naming the file and the dotted field."""
 
-    def __init__(self, source: str, data: Any, where: str, allowed: set[str]) -> None:
-        self.source, self.where = source, where
-        if not isinstance(data, dict):
-            raise SweepSpecError(source, where or None, _show(data), "must be a mapping")
-        for key in data:
-            if key not in allowed:
-                raise SweepSpecError(source, self.at(str(key)), _show(data[key]),
-                                     f"unknown field; expected one of {', '.join(sorted(allowed))}")
-        self.data = data
+    error = SweepSpecError
 
-    def at(self, key: str) -> str:
-        return f"{self.where}.{key}" if self.where else key
-
-    def fail(self, key: str, value: Any, reason: str) -> SweepSpecError:
+    def bad(self, key: str, value: Any, reason: str) -> SweepSpecError:
         return SweepSpecError(self.source, self.at(key), _show(value), reason)
 
     def axis(self, key: str, default: list[Any], check: Any) -> list[Any]:
@@ -136,15 +125,15 @@ class _Fields:
         raw = self.data.get(key, default)
         values = raw if isinstance(raw, list) else [raw]
         if not values:
-            raise self.fail(key, raw, "must name at least one value")
+            raise self.bad(key, raw, "must name at least one value")
         out = []
         for v in values:
             try:
                 out.append(check(v))
             except ValueError as e:
-                raise self.fail(key, v, str(e)) from None
+                raise self.bad(key, v, str(e)) from None
         if len(set(map(repr, out))) != len(out):
-            raise self.fail(key, raw, "names a value twice")
+            raise self.bad(key, raw, "names a value twice")
         return out
 
     def scalar(self, key: str, default: Any, check: Any) -> Any:
@@ -153,7 +142,7 @@ class _Fields:
         try:
             return check(self.data[key])
         except ValueError as e:
-            raise self.fail(key, self.data[key], str(e)) from None
+            raise self.bad(key, self.data[key], str(e)) from None
 
 
 def _choice(choices: tuple[str, ...]) -> Any:
@@ -192,20 +181,20 @@ def _shapes(f: _Fields, raw: Any) -> tuple[tuple[str, Any], ...]:
     for i, item in enumerate(items):
         at = f"shapes[{i}]"
         if not (isinstance(item, dict) and len(item) == 1 and next(iter(item)) in SHAPES):
-            raise f.fail(at, item, "must be one of {rect: [w, h]}, {circle: r}, {segment: length} (cells)")
+            raise f.bad(at, item, "must be one of {rect: [w, h]}, {circle: r}, {segment: length} (cells)")
         (kind, size), = item.items()
         if kind == "rect":
             if not (isinstance(size, list) and len(size) == 2 and all(
                     isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in size)):
-                raise f.fail(f"{at}.rect", size, "must be [width, height], whole cells >= 1")
+                raise f.bad(f"{at}.rect", size, "must be [width, height], whole cells >= 1")
             out.append(("rect", (size[0], size[1])))
         else:
             try:
                 out.append((kind, _number(0.0 if kind == "circle" else 1.0)(size)))
             except ValueError as e:
-                raise f.fail(f"{at}.{kind}", size, str(e) + " of cells") from None
+                raise f.bad(f"{at}.{kind}", size, str(e) + " of cells") from None
     if not out:
-        raise f.fail("shapes", raw, "must name at least one shape")
+        raise f.bad("shapes", raw, "must name at least one shape")
     return tuple(out)
 
 
@@ -222,7 +211,7 @@ class _MissionEntry:
 def _missions(top: _Fields, base: Path) -> list[_MissionEntry]:
     raw = top.data.get("missions")
     if not isinstance(raw, list) or not raw:
-        raise top.fail("missions", raw, "is required: a list of mission files or {generate: ...}")
+        raise top.bad("missions", raw, "is required: a list of mission files or {generate: ...}")
     out = []
     for i, item in enumerate(raw):
         at = f"missions[{i}]"
@@ -230,15 +219,15 @@ def _missions(top: _Fields, base: Path) -> list[_MissionEntry]:
             out.append(_MissionEntry(item, (base / item).resolve()))
             continue
         if not (isinstance(item, dict) and set(item) <= {"file", "generate"} and len(item) == 1):
-            raise top.fail(at, item, "must be a mission file, {file: PATH} or {generate: {base: PATH, ...}}")
+            raise top.bad(at, item, "must be a mission file, {file: PATH} or {generate: {base: PATH, ...}}")
         if "file" in item:
             if not isinstance(item["file"], str):
-                raise top.fail(f"{at}.file", item["file"], "must be a path")
+                raise top.bad(f"{at}.file", item["file"], "must be a path")
             out.append(_MissionEntry(item["file"], (base / item["file"]).resolve()))
             continue
         g = _Fields(top.source, item["generate"], f"{at}.generate", _GENERATE)
         if not isinstance(g.data.get("base"), str):
-            raise g.fail("base", g.data.get("base"), "is required: the mission file the worlds start from")
+            raise g.bad("base", g.data.get("base"), "is required: the mission file the worlds start from")
         recipe = WorldRecipe(count=g.scalar("obstacles", 1, _number(0, whole=True)),
                              shapes=_shapes(g, g.data.get("shapes", [{"rect": [1, 1]}])),
                              seed=g.scalar("seed", 0, _number(0, whole=True)),
@@ -290,7 +279,7 @@ def parse_spec(text: str, source: str) -> SweepSpec:
     repeats = top.scalar("repeats", 1, _number(1, 1000, whole=True))
     timeout_s = top.scalar("timeout_s", 600.0, _number(1.0))
     if "description" in top.data and not isinstance(top.data["description"], str):
-        raise top.fail("description", top.data["description"], "must be a string")
+        raise top.bad("description", top.data["description"], "must be a string")
 
     cases: list[Case] = []
     for entry in entries:

@@ -230,3 +230,12 @@ def test_a_ray_cluster_that_does_not_answer_is_one_line(tmp_path):
     r = _cli("sweep", str(spec), "--out", str(tmp_path / "out"), "--ray", "127.0.0.1:1", timeout=120)
     assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
     assert r.stderr.splitlines()[-1].startswith("rover-planner: error: cannot reach the Ray cluster at 127.0.0.1:1")
+
+
+@pytest.mark.parametrize("args, message", [(["--workers", "0"], "--workers = 0: must be at least 1"),
+                                           (["--ray", "--workers", "2"], "sets the local pool")])
+def test_bad_options_are_one_line_and_exit_2(tmp_path, args, message):
+    spec = tmp_path / "s.yaml"
+    spec.write_text(f"missions: [{MISSIONS / 'paper_setup1.yaml'}]\nplan_only: true\n")
+    r = _cli("sweep", str(spec), "--out", str(tmp_path / "out"), *args, timeout=60)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and message in r.stderr, r.stderr

@@ -48,6 +48,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise InputError("sweep", "--workers", args.workers, "must be at least 1")
+    if args.workers is not None and args.ray:
+        raise InputError("sweep", "--workers", args.workers, "sets the local pool; with --ray, Ray's CPUs say")
     spec = load_spec(args.spec)
     results = ResultsDir(args.out)
     if results.root.exists() and not results.root.is_dir():

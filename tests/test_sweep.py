@@ -239,3 +239,14 @@ def test_bad_options_are_one_line_and_exit_2(tmp_path, args, message):
     spec.write_text(f"missions: [{MISSIONS / 'paper_setup1.yaml'}]\nplan_only: true\n")
     r = _cli("sweep", str(spec), "--out", str(tmp_path / "out"), *args, timeout=60)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and message in r.stderr, r.stderr
+
+
+def test_a_log_that_cannot_be_read_is_a_row_with_its_error(tmp_path):
+    (tmp_path / "logs" / "deep").mkdir(parents=True)
+    (tmp_path / "logs" / "deep" / "bad.mcap").write_bytes(b"not a log")
+    r = _cli("logs", "index", str(tmp_path / "logs"), "--out", str(tmp_path / "i.parquet"), timeout=60)
+    assert r.returncode == 0 and "1 unreadable" in r.stderr, r.stderr
+    (row,) = read_rows(tmp_path / "i.parquet")
+    assert row["path"].endswith("deep/bad.mcap") and "not an MCAP file" in row["error"] and row["sim_s"] is None
+    bad = _cli("logs", "index", str(tmp_path / "logs"), "--out", str(tmp_path / "i.csv"), timeout=60)
+    assert bad.returncode == 2 and "must name a .parquet file" in bad.stderr

@@ -13,6 +13,7 @@ case under 5% of a case's time. Nothing here is a test: run it by hand on an oth
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import tempfile
@@ -61,7 +62,11 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--cases", type=int, default=8)
     p.add_argument("--no-ray", action="store_true")
+    p.add_argument("--ray-niceness", type=int, metavar="N",
+                   help="Ray's worker niceness (RAY_worker_niceness; Ray's default is 15)")
     args = p.parse_args()
+    if args.ray_niceness is not None:
+        os.environ["RAY_worker_niceness"] = str(args.ray_niceness)  # noqa: SIM112 - Ray spells it so
     s = spec(args.cases)
     print(f"{len(s.cases)} cases (paper set-up 3, generated worlds, astar and amended, known none)", flush=True)
     results = {("pool", n): measure("pool", PoolExecutor(n), n, s) for n in (1, 2)}

@@ -8,7 +8,10 @@ collisions, failed uploads, replans, peak memory, and the frames the planner sen
 received against the frames its log holds, and writes them to docs/reliability.md
 with `--write` (replacing the figures; the notes under them, from the first `##` heading, stay).
 
-    python benchmarks/soak.py [--hours 2] [--speedup 25] [--loss 0.1] [--seed 1] [--write] [--logs DIR]
+The drive is lock-stepped (docs/sitl.md), so the same seed gives the same soak on any machine
+under any load; `--speedup N` runs the simulator's clock free at N times wall time instead.
+
+    python benchmarks/soak.py [--hours 2] [--speedup N] [--loss 0.1] [--seed 1] [--write] [--logs DIR]
 """
 
 from __future__ import annotations
@@ -26,8 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from rover_planner.common.errors import MissionTransferError, NoRouteError, RoverPlannerError
-from rover_planner.mavlink.vehicle_commands import arm, connect, wait_vehicle
 from rover_planner.mission.schema import load_mission
+from rover_planner.operations.drive import vehicle_link
 from rover_planner.operations.mission_runner import MissionRun
 from rover_planner.operations.sitl_process import SitlProcess
 from rover_planner.planning.planner import planning_grid, warm_up
@@ -49,26 +52,31 @@ def free_goals(mission, rng: random.Random, n: int) -> list[tuple[int, int]]:
     return [(int(xs[i]), int(ys[i])) for i in picks]
 
 
-def soak(hours: float, speedup: float, loss: float, seed: int, logs: Path) -> dict[str, float | int | str]:
+GOAL_S = 600.0  # simulated seconds a goal may take before the soak counts it timed out and moves on
+# The wall seconds a goal may take, at worst, lock-stepped: the simulated clock runs at no less than a tenth
+# of wall time even on a loaded machine (it runs at some tens of times wall time on a quiet one).
+GOAL_WALL_S = GOAL_S * 10
+
+
+def soak(hours: float, speedup: float | None, loss: float, seed: int, logs: Path) -> dict[str, float | int | str]:
     mission = load_mission(MISSION)
     warm_up()
     rng = random.Random(seed)
     sitl = SitlProcess(MISSION, speedup, extra=["--loss", f"{loss:g}", "--seed", str(seed), "--log",
                                                str(logs / "stub.mcap")])
     rec = Recorder(logs / "planner.mcap")
-    conn = connect(sitl.url)
-    rec.attach(conn, "vehicle", sitl.url)
     figures: dict[str, float | int | str] = {"goals": 0, "reached": 0, "unreachable": 0, "timeouts": 0,
                                              "failed_uploads": 0, "replans": 0, "collisions": 0}
     wall0 = time.monotonic()
+    conn = None
     try:
-        vehicle = wait_vehicle(conn, 20)
+        sitl.wait_ready()
+        conn, vehicle = vehicle_link(sitl.url, 255, 20, rec, lockstep=speedup is None)
         log = RunLog(rec, mission)
         log.session("soak", ["benchmarks/soak.py", *sys.argv[1:]])  # the map origin, for replay's track
         run = MissionRun(conn, vehicle, replace(mission, goals=[]), mission.planner, mission.grid.blocked,
-                         show=lambda text: None, log=log, timeout_s=hours * 3600 / speedup * 3)
+                         show=lambda text: None, log=log)
         run.prepare()
-        arm(conn, vehicle)
         in_a_row = 0  # goals found unreachable one after another: 20 means the rover is walled in
         while run.sim_time_s < hours * 3600 and in_a_row < 20:
             if sitl.exited() is not None:
@@ -76,7 +84,7 @@ def soak(hours: float, speedup: float, loss: float, seed: int, logs: Path) -> di
             figures["goals"] += 1
             try:
                 run.go_to(free_goals(mission, rng, 1))
-                reached = run.follow(600 / speedup)  # 10 simulated minutes per goal at most
+                reached = run.follow(GOAL_WALL_S if speedup is None else 2 * GOAL_S / speedup, vehicle_s=GOAL_S)
                 figures["reached" if reached else "timeouts"] += 1
                 in_a_row = 0
             except NoRouteError:  # walled in by pallets, on the map or found on the way
@@ -94,11 +102,14 @@ def soak(hours: float, speedup: float, loss: float, seed: int, logs: Path) -> di
         figures["distance_km"] = round(run.summary.distance_m / 1000, 2)
         figures["sent"], figures["received"] = conn.mav.total_packets_sent, conn.mav.total_packets_received
     finally:
-        conn.close()
+        if conn is not None:
+            conn.close()
         rec.close()
         sitl.stop()
     print(file=sys.stderr)
-    figures["wall_min"] = round((time.monotonic() - wall0) / 60, 1)
+    wall_s = time.monotonic() - wall0
+    figures["wall_min"] = round(wall_s / 60, 1)
+    figures["pace"] = round(float(figures["sim_hours"]) * 3600 / wall_s)
     figures["peak_rss_mib_planner"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
     figures["peak_rss_mib_stub"] = round(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024, 1)
     raw = {"in": 0, "out": 0}
@@ -120,16 +131,20 @@ def soak(hours: float, speedup: float, loss: float, seed: int, logs: Path) -> di
 
 def report(f: dict, args: argparse.Namespace) -> str:
     ok = lambda cond: "met" if cond else "MISSED"  # noqa: E731
+    clock_arg = "" if args.speedup is None else f" --speedup {args.speedup:g}"
+    clock = ("lock-stepped to the planner's (docs/sitl.md)" if args.speedup is None
+             else f"free-running at {args.speedup:g}x wall time")
     return f"""# Reliability: the soak run
 
-Produced by `python benchmarks/soak.py --hours {args.hours:g} --speedup {args.speedup:g} --loss {args.loss:g} \\
+Produced by `python benchmarks/soak.py --hours {args.hours:g}{clock_arg} --loss {args.loss:g} \\
 --seed {args.seed} --write` on this repository's 2-core machine ({time.strftime('%Y-%m-%d')}): random goals on
 the warehouse (the planner knows the racks, not the pallets), {100 * args.loss:g}% packet loss each way, the
-planner driving as `run` does, both sides recorded to MCAP.
+planner driving as `run` does, both sides recorded to MCAP; the simulator's clock {clock}.
 
 | figure | value | target |
 |---|---|---|
-| simulated time | {f['sim_hours']} h ({f['wall_min']} min wall) | >= {args.hours:g} h |
+| simulated time | {f['sim_hours']} h ({f['wall_min']} min wall, {f['pace']}x) \
+| >= {args.hours:g} h |
 | distance driven | {f['distance_km']} km | |
 | goals tried / reached | {f['goals']} / {f['reached']} | |
 | goals found unreachable (pallets) / timed out | {f['unreachable']} / {f['timeouts']} | |
@@ -149,7 +164,8 @@ planner driving as `run` does, both sides recorded to MCAP.
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--hours", type=float, default=2.0)
-    p.add_argument("--speedup", type=float, default=25.0)
+    p.add_argument("--speedup", type=float, help="run the simulator's clock free at this many times wall time "
+                   "(default: lock-stepped to the planner)")
     p.add_argument("--loss", type=float, default=0.1)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--write", action="store_true", help="write docs/reliability.md")

@@ -284,14 +284,16 @@ class MissionRun:
         self.show(self._status() + "\n")
         return self.summary
 
-    def follow(self, timeout_s: float) -> bool:
-        """Follow the rover, replanning as it goes, until the last goal (True) or `timeout_s` wall seconds
-        (False); beats the GCS heartbeat and watches the vehicle's."""
+    def follow(self, timeout_s: float, vehicle_s: float | None = None) -> bool:
+        """Follow the rover, replanning as it goes, until the last goal (True) or `timeout_s` wall seconds or
+        `vehicle_s` of the vehicle's own time (False); beats the GCS heartbeat and watches the vehicle's.
+        (A simulated drive's limit is `vehicle_s`: it expires at the same simulated instant on any machine.)"""
         wall0 = time.monotonic()
+        sim0 = self.sim_time_s
         last_show = last_alive = 0.0
         while not self.done:
             now = time.monotonic()
-            if now - wall0 > timeout_s:
+            if now - wall0 > timeout_s or (vehicle_s is not None and self.sim_time_s - sim0 > vehicle_s):
                 return False
             if now - last_alive > ALIVE_EVERY_S:
                 last_alive = now

@@ -156,3 +156,39 @@ def test_a_rover_waiting_for_its_next_mission_has_not_stalled():
         conn.close()
         sitl.stop()
     assert run.summary.collisions == 0 and run.summary.waypoints_reached[-1] == (0, 9)
+
+
+def test_progress_reported_for_the_mission_being_replaced_is_not_the_new_routes():
+    """While a new route goes up, the vehicle still runs (and reports) the old mission. Its MISSION_CURRENT
+    must not be read as progress along the new route: the soak crashed on a lidar report that looked for
+    obstacles ahead from the old mission's item 4 on a new route of 3. Lock-stepped: simulated seconds."""
+    mission = load_mission(MISSIONS / "paper_setup1.yaml")
+    sitl = SitlProcess(MISSIONS / "paper_setup1.yaml", None)
+    conn = connect(sitl.url)
+    try:
+        LockStep(conn)
+        vehicle = wait_vehicle(conn, 20)
+        run = MissionRun(conn, vehicle, replace(mission, goals=[]), mission.planner, mission.grid.blocked,
+                         show=lambda text: None, timeout_s=120)
+        run.prepare()
+        run.go_to([(7, 0)])
+        assert run.follow(60)
+    finally:
+        conn.close()
+        sitl.stop()
+    items = len(run.route.marks) - 1
+    as_vehicle = mavlink.MAVLink(None, srcSystem=vehicle.sysid, srcComponent=1)
+
+    def heard(seq: int, total: int) -> None:
+        msg = mavlink.MAVLink_mission_current_message(seq, total, mavlink.MISSION_STATE_ACTIVE, 1)
+        run.observe(as_vehicle.decode(bytearray(msg.pack(as_vehicle))))
+
+    run.current = 1
+    heard(items + 3, items + 5)  # another mission's progress
+    assert run.current == 1
+    heard(items, items)  # this route's
+    assert run.current == items
+    heard(items + 3, 0)  # a vehicle that does not say how many items it holds, ahead of this route's end
+    assert run.current == items + 3
+    run.inflated[:] = True  # everything ahead blocked: the distance to it is from the last leg's start
+    assert run._blocked_ahead_m() < 1e9

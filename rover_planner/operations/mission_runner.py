@@ -218,6 +218,7 @@ class MissionRun:
         if drive.faults:
             self._notice("route_not_clear", f"{kind} from {start}: {drive.warning()}", **drive.figures())
         self.route = _Route(cells, marks)
+        self.current = 1  # the old mission's progress, reported while this one goes up, is not this route's
         self.log.route(cells, cells[marks])
         points = cells_to_geo(self.mission.origin, cells[marks[1:]], self.res)
         items = mission_items(home_point(self.mission), [GeoPoint(p.lat, p.lon, 0.0) for p in points],
@@ -336,7 +337,8 @@ class MissionRun:
         elif kind == "OBSTACLE_DISTANCE" and self.pose_heard:  # placed only from a pose heard
             self._obstacles(msg)
         elif kind == "MISSION_CURRENT":
-            self.current = msg.seq
+            if self._ours(msg):
+                self.current = msg.seq
             self._passed(msg)
         elif kind == "MISSION_ITEM_REACHED":
             self._reached(msg.seq)
@@ -686,7 +688,8 @@ class MissionRun:
         does not count) to its first cell blocked after inflation; inf if none."""
         if self.route is None:
             return math.inf
-        first = self.route.marks[max(self.current - 1, 0)] if self.current >= 1 else 0
+        leg = min(max(self.current - 1, 0), max(len(self.route.marks) - 2, 0))  # past the end: the last leg
+        first = self.route.marks[leg]
         rest = self.route.cells[first:]
         hit = np.flatnonzero(self.inflated[rest[1:, 1], rest[1:, 0]])
         if len(hit) == 0:
@@ -728,11 +731,17 @@ class MissionRun:
             self.summary.waypoints_reached.append(self.goals.pop(0))
         return self.done
 
+    def _ours(self, msg: Any) -> bool:
+        """Whether a MISSION_CURRENT is this route's progress: its item count is the route's (or the vehicle
+        does not say; MAVLink 1's MISSION_CURRENT has no count)."""
+        total = getattr(msg, "total", 0)
+        return self.route is not None and total in (0, len(self.route.marks) - 1)
+
     def _passed(self, msg: Any) -> None:
         """A lost MISSION_ITEM_REACHED must not lose a goal: the vehicle's MISSION_CURRENT past a goal's
         item (or its mission complete), with the rover within WP_RADIUS of it, counts as reaching it."""
         if self.route is None or not self.goals or getattr(msg, "total", 0) != len(self.route.marks) - 1:
-            return  # another mission's progress (or a vehicle that does not say)
+            return  # another mission's progress (or a vehicle that does not say how many items it holds)
         complete = getattr(msg, "mission_state", 0) == mavlink.MISSION_STATE_COMPLETE
         self.complete = complete
         last = len(self.route.marks) - 1 if complete else min(msg.seq - 1, len(self.route.marks) - 1)

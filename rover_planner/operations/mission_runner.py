@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.common.errors import LinkError, LinkLostError, MissionTransferError, RoverPlannerError
+from rover_planner.common.errors import LinkError, LinkLostError, MissionTransferError, RoverPlannerError, VehicleError
 from rover_planner.mavlink.lockstep import link_clock, recv
 from rover_planner.mavlink.mission_protocol import TIMEOUT_S, MissionClient, mission_items
 from rover_planner.mavlink.param_client import read_params
@@ -447,9 +447,16 @@ class MissionRun:
 
     def ask_telemetry(self) -> None:
         """Position and attitude as often as the lidar, so that each report is placed from a pose
-        of (nearly) the same instant, and extrapolated over the rest by speed and turn rate."""
+        of (nearly) the same instant, and extrapolated over the rest by speed and turn rate; no
+        DISTANCE_SENSOR."""
         for msg_id in (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_ATTITUDE):
             command(self.conn, self.vehicle, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 100_000)
+        # The lidar's forward sector again, at its rate, as DISTANCE_SENSOR: the planner reads the whole scan
+        # (OBSTACLE_DISTANCE), so that stream is only load, on a radio and in a simulated drive (a seventh of
+        # its frames). Interval -1 stops it, on this link only (ArduPilot keeps intervals per channel).
+        with contextlib.suppress(VehicleError):  # a vehicle that will not stop it sends it on: only load
+            command(self.conn, self.vehicle, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                    mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR, -1)
 
     def prepare(self) -> None:
         """Before the first plan: telemetry at the lidar's rate, and the vehicle's own waypoint parameters."""

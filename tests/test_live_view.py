@@ -221,6 +221,33 @@ def test_a_stalled_then_killed_client_changes_neither_the_run_nor_its_log(
     assert topic_counts(log) == topic_counts(base_log)  # lock-step: the same drive, message for message
 
 
+def test_compare_streams_every_drive_to_one_viewer(node_env: dict[str, str], tmp_path: Path) -> None:
+    """`compare --live`: one server for the whole comparison, each drive streamed to it in turn; what the
+    viewer was shown, the drives' logs hold."""
+    port = free_tcp_port()
+    # Free-running at 2x real time: the first drive lasts long enough for the client to be subscribed.
+    cmp = rover_planner("compare", MISSION, "--algorithms", "astar,amended", "--speedup", "2", "--json",
+                        "--logs", str(tmp_path), "--live", f"127.0.0.1:{port}")
+    watcher = Client(node_env, f"ws://127.0.0.1:{port}", [EVENTS_TOPIC, "/route", "/vehicle/fix"])
+    try:
+        out, err = cmp.communicate(timeout=2 * WAIT_S)
+        assert cmp.returncode == 0, err
+        watcher.until(lambda items: bool(watcher.events("close")), 30.0, "the server closing")
+    finally:
+        watcher.stop()
+        if cmp.poll() is None:
+            cmp.kill()
+            cmp.communicate(timeout=30)
+    rows = json.loads(out)["rows"]
+    assert [(r["algorithm"], r["goal"]) for r in rows] == [("astar", True), ("amended", True)]
+    done = [json.loads(e["data"]) for e in watcher.messages(EVENTS_TOPIC)]
+    assert [e["kind"] for e in done if e["kind"] == "done"] == ["done", "done"]  # both drives, to the end
+    check_schemas(watcher)
+    recorded = {(ch.topic, m.data.decode()) for log in tmp_path.glob("*.mcap") for ch, m in LogReader(log).messages()}
+    assert len(list(tmp_path.glob("*.mcap"))) == 2
+    assert {(e["topic"], e["data"]) for e in watcher.events("message")} <= recorded
+
+
 def test_replay_streams_a_log_to_a_foxglove_client(node_env: dict[str, str], baseline: tuple[int, Path]) -> None:
     port = free_tcp_port()
     replay = rover_planner("replay", str(baseline[1]), "--live", f"127.0.0.1:{port}", "--rate", "max")

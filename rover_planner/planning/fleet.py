@@ -1,0 +1,531 @@
+"""Planning a fleet: routes for several rovers in one map that never bring two of them too close,
+each timed by its own motion model.
+
+Prioritized planning (Erdmann and Lozano-Perez 1987; Silver 2005): the rovers are planned one
+after another, each around the ones planned before it, whose motion is kept in a reservation
+table. Each rover's search is Safe Interval Path Planning (SIPP, Phillips and Likhachev 2011)
+over (cell, heading, safe interval): a cell's safe intervals are the stretches of time no
+planned rover comes near it, so waiting is a search decision without a state per time step,
+and the earliest arrival in each (cell, heading, interval) dominates the later ones (a rover
+can always wait). The cost is the rover's travel time under the single rover's model
+(turn_cost.py): a cell at cruise speed takes `step * resolution / speed_m_s` seconds, a heading
+change `PivotModel.lost_s` (a pivot: stop, turn, go again; a gentler corner next to nothing),
+the first turn off the start heading `PivotModel.start_s`, and a wait, its length plus the stop
+and restart (`speed / accel`) unless the rover stops there to pivot anyway. The heuristic is
+the exact distance to the goal over cells (search_core's distance field) at cruise speed, so
+each rover's route is the fastest around the ones before it; alone, a rover gets exactly what
+the single-rover travel-time search gives (tests/test_fleet.py checks both against a Dijkstra).
+
+Conflicts: two rovers conflict when their centres come within `radius_a + radius_b + gap_m`.
+A rover holds its cell from the moment it starts moving into it until it has arrived in the
+next one (so during a move, both cells), and its last goal for ever. Two rovers conflict in
+the plan when they hold cells closer than that distance plus the longest move (a centre is
+never further than that from a cell it holds) at the same time; a plan without such conflicts
+keeps them apart at every instant (`fleet_conflicts` checks that by sampling, independently).
+Prioritized planning reserves, for each planned rover, every cell within that distance of a
+cell it holds, for that time; rovers not yet planned hold their start cells for `start_hold_s`.
+When a rover finds no route (or only after `max_expansions`), it is moved to the front of the
+order and the fleet planned again (priority escalation). Priorities cannot solve everything:
+in a head-on swap down a corridor with a bay, whichever rover goes first drives straight
+through and the other is trapped. After `max_restarts` escalations, conflict-based search
+(CBS, Sharon et al. 2015) takes over: from every rover's route alone, the earliest conflict
+between two is resolved both ways (one kept out of its cell for as long as the other holds
+its own, as CCBS's unsafe intervals, taken whole), lowest sum of travel times first, the same
+SIPP as the low level.
+
+Example (two rovers swapping the ends of a corridor with a two-cell bay off its middle):
+    >>> free = np.zeros((3, 7), dtype=bool); free[0, :] = True; free[1:, 3] = True
+    >>> plan = plan_fleet(~free, 1.0, [FleetMember("a", (0, 0), ((6, 0),)), FleetMember("b", (6, 0), ((0, 0),))],
+    ...                   gap_m=0.5)
+    >>> [r.cells[-1].tolist() for r in plan.routes], round(plan.sum_s - plan.lower_bound_s, 1) > 0
+    ([[6, 0], [0, 0]], True)
+    >>> fleet_conflicts(plan, 0.5)
+    []
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rover_planner.common.errors import NoRouteError
+from rover_planner.planning.grid import GridMap
+from rover_planner.planning.moves import Neighbourhood, angle_between, neighbourhood
+from rover_planner.planning.planner import pivot_model, planning_grid
+from rover_planner.planning.search_core import SearchWorkspace
+from rover_planner.planning.settings import VehicleSettings
+
+INF = math.inf
+EPS = 1e-9
+START_HOLD_S = 5.0  # how long a rover not yet planned is taken to hold its start cell
+MAX_EXPANSIONS = 200_000  # per rover: a search that runs longer counts as finding no route
+MAX_RESTARTS = 4  # priority escalations before conflict-based search takes over
+MAX_NODES = 2000  # conflict-based search nodes before the fleet counts as unplannable
+# A search state: x, y, heading entered in (-1: the start's), arrival time, departure from the parent, the
+# parent state (-1: none), and the seconds waited there for other rovers before that departure.
+_State = tuple[int, int, int, float, float, int, float]
+
+
+@dataclass(frozen=True)
+class FleetMember:
+    """One rover of the fleet.
+
+    Attributes:
+        name (str): what reports call it.
+        start (tuple[int, int]): its cell (x, y) at time 0.
+        goals (tuple[tuple[int, int], ...]): cells it visits in order; it stays on the last (none: on its
+            start, making way for others if it must).
+        start_heading (float | None, None): its compass heading at the start; None: any.
+        vehicle (VehicleSettings, default VehicleSettings()): its footprint radius and motion.
+    """
+
+    name: str
+    start: tuple[int, int]
+    goals: tuple[tuple[int, int], ...]
+    start_heading: float | None = None
+    vehicle: VehicleSettings = field(default_factory=VehicleSettings)
+
+
+@dataclass
+class TimedRoute:
+    """A rover's route in time: at `cells[i]` from `arrive_s[i]` until `leave_s[i]` (then moving to cell i+1).
+
+    Attributes:
+        name (str): the member's name.
+        cells (int[N, 2]): the cells (x, y), start first.
+        arrive_s (float[N]): when its centre reaches each cell (0 at the start).
+        leave_s (float[N]): when it starts the move out of each cell (inf at the last).
+        travel_s (float): when it reaches its last goal.
+        alone_s (float): the same with no other rover in the map: its lower bound.
+        waits_s (float): time spent waiting for other rovers (travel_s - alone_s need not equal it: a
+            detour costs time too).
+        expanded (int): states the search expanded.
+    """
+
+    name: str
+    cells: np.ndarray
+    arrive_s: np.ndarray
+    leave_s: np.ndarray
+    travel_s: float
+    alone_s: float
+    waits_s: float
+    expanded: int
+
+    def position(self, t: float) -> tuple[float, float]:
+        """Where the centre is at time `t`, in cells (moving at an even pace between cells)."""
+        i = int(np.searchsorted(self.arrive_s, t, side="right")) - 1
+        if i < 0:
+            return float(self.cells[0, 0]), float(self.cells[0, 1])
+        if t <= self.leave_s[i] or i + 1 >= len(self.cells):
+            return float(self.cells[i, 0]), float(self.cells[i, 1])
+        f = (t - self.leave_s[i]) / (self.arrive_s[i + 1] - self.leave_s[i])
+        (x0, y0), (x1, y1) = self.cells[i], self.cells[i + 1]
+        return float(x0 + f * (x1 - x0)), float(y0 + f * (y1 - y0))
+
+
+@dataclass
+class FleetPlan:
+    """Every rover's timed route, in the members' order, and the fleet's figures.
+
+    Attributes:
+        routes (list[TimedRoute]): one per member, in the order given.
+        order (list[int]): the priority order that succeeded (indices into the members).
+        sum_s (float): the sum of the rovers' travel times (the objective).
+        makespan_s (float): when the last rover reaches its last goal.
+        lower_bound_s (float): the sum of each rover's travel time alone.
+        restarts (int): priority escalations it took.
+        planning_s (float): wall seconds spent planning.
+        radii_m (list[float]): each member's footprint radius (for fleet_conflicts).
+        resolution (float): metres per cell.
+    """
+
+    routes: list[TimedRoute]
+    order: list[int]
+    sum_s: float
+    makespan_s: float
+    lower_bound_s: float
+    restarts: int
+    planning_s: float
+    radii_m: list[float]
+    resolution: float
+
+
+@dataclass(frozen=True)
+class _Timing:
+    """A rover's seconds per move, per heading change, off the start heading and to stop and go again."""
+
+    move: np.ndarray  # float[K]
+    turn: np.ndarray  # float[K, K]: entered in heading k, leaving in heading d
+    pivot: np.ndarray  # bool[K, K]: that change is a pivot (it stops anyway)
+    first: np.ndarray  # float[K]: leaving the start in heading d
+    restart: float
+
+    @classmethod
+    def of(cls, vehicle: VehicleSettings, moves: Neighbourhood, resolution: float,
+           start_heading: float | None) -> _Timing:
+        model = pivot_model(vehicle)
+        first = (np.zeros(moves.connectivity) if start_heading is None else
+                 np.asarray(model.start_s(angle_between(start_heading, moves.compass)), dtype=float))
+        return cls(moves.step * resolution / vehicle.speed_m_s, np.asarray(model.lost_s(moves.turn_deg), dtype=float),
+                   np.asarray(model.pivots(moves.turn_deg)), first, vehicle.speed_m_s / vehicle.accel_m_s2)
+
+
+class _Reservations:
+    """Per cell (flat index), the merged time intervals planned rovers make it unsafe, and its safe ones."""
+
+    def __init__(self) -> None:
+        self.busy: dict[int, list[tuple[float, float]]] = {}
+        self._safe: dict[int, list[tuple[float, float]]] = {}
+
+    def add(self, cells: np.ndarray, t0: float, t1: float) -> None:
+        for c in cells.tolist():
+            self.busy.setdefault(c, []).append((t0, t1))
+            self._safe.pop(c, None)
+
+    def safe(self, c: int) -> list[tuple[float, float]]:
+        got = self._safe.get(c)
+        if got is None:
+            got, t = [], 0.0
+            for b0, b1 in sorted(self.busy.get(c, ())):
+                if b0 > t + EPS:
+                    got.append((t, b0))
+                t = max(t, b1)
+            if t < INF:
+                got.append((t, INF))
+            self._safe[c] = got
+        return got
+
+
+def _disk(distance_cells: float) -> np.ndarray:
+    """Offsets (dx, dy) of the cells whose centres lie within `distance_cells` of a cell's centre."""
+    r = math.ceil(distance_cells)
+    dy, dx = np.mgrid[-r:r + 1, -r:r + 1]
+    inside = np.hypot(dx, dy) < distance_cells
+    return np.stack([dx[inside], dy[inside]], axis=1)
+
+
+class _Search:
+    """SIPP for one rover over its own free cells, around `reserved`."""
+
+    def __init__(self, free: np.ndarray, moves: Neighbourhood, timing: _Timing, reserved: _Reservations,
+                 max_expansions: int) -> None:
+        self.free, self.moves, self.timing, self.reserved = free, moves, timing, reserved
+        self.h, self.w = free.shape
+        self.max_expansions = max_expansions
+        self.expanded = 0
+        self.workspace = SearchWorkspace(~free, moves, 1)
+        self._fields: dict[tuple[int, int], np.ndarray] = {}
+        self._speed = float(timing.move[0])  # seconds per cell straight
+
+    def _h(self, goal: tuple[int, int]) -> np.ndarray:
+        """Seconds to `goal` at cruise speed ignoring turns and other rovers, per cell (inf: unreachable)."""
+        got = self._fields.get(goal)
+        if got is None:
+            dist = self.workspace.distance_field(goal).dist.reshape(self.h + 2, self.w + 2)[1:-1, 1:-1]
+            got = self._fields[goal] = dist * self._speed
+        return got
+
+    def _moves_from(self, x: int, y: int) -> list[tuple[int, int, int]]:
+        """(heading, x, y) of every move from (x, y) into a free cell, never cutting a blocked corner."""
+        out = []
+        for d in range(self.moves.connectivity):
+            dx, dy = int(self.moves.dx[d]), int(self.moves.dy[d])
+            nx, ny = x + dx, y + dy
+            if not (0 <= nx < self.w and 0 <= ny < self.h) or not self.free[ny, nx]:
+                continue
+            if dx and dy and not (self.free[y, nx] and self.free[ny, x]):
+                continue
+            out.append((d, nx, ny))
+        return out
+
+    def leg(self, seeds: list[tuple[float, int, int, int, int]], goal: tuple[int, int], final: bool,
+            states: list[_State]) -> list[int]:
+        """States reaching `goal` (on the last goal: in a safe interval that never ends), the earliest first
+        and then one per heading arriving within a pivot of it; [] if none. `seeds`: (time, x, y, heading,
+        parent state) to start from (heading -1: the start heading); `states` grows with the states pushed."""
+        h = self._h(goal)
+        w = self.w
+        heap: list[tuple[float, int]] = []
+        best: dict[tuple[int, int, int], float] = {}
+        for t, x, y, k, parent in seeds:
+            c = y * w + x
+            for j, (s, e) in enumerate(self.reserved.safe(c)):
+                if s - EPS <= t < e and math.isfinite(h[y, x]):
+                    states.append((x, y, k, t, t, parent, 0.0))
+                    best[(c, k, j)] = t
+                    heapq.heappush(heap, (t + h[y, x], len(states) - 1))
+        found: list[int] = []
+        headings_found: set[int] = set()
+        slack = float(self.timing.turn.max())
+        while heap:
+            f, s_id = heapq.heappop(heap)
+            x, y, k, t = states[s_id][:4]
+            c = y * w + x
+            intervals = self.reserved.safe(c)
+            j = next(i for i, (s, e) in enumerate(intervals) if s - EPS <= t < e)
+            if best.get((c, k, j), INF) < t - EPS:
+                continue  # a stale entry: an earlier arrival in this state was pushed since
+            if found and f > states[found[0]][3] + slack:
+                break
+            end = intervals[j][1]
+            if (x, y) == goal and (not final or end == INF):
+                if k not in headings_found:
+                    found.append(s_id)
+                    headings_found.add(k)
+                if final:
+                    break
+                continue
+            self.expanded += 1
+            if self.expanded > self.max_expansions:
+                return []
+            for d, nx, ny in self._moves_from(x, y):
+                if not math.isfinite(h[ny, nx]):
+                    continue
+                turn = float(self.timing.first[d] if k < 0 else self.timing.turn[k, d])
+                stops = k < 0 or bool(self.timing.pivot[k, d])
+                ready = t + turn
+                m = float(self.timing.move[d])
+                c2 = ny * w + nx
+                for j2, (s2, e2) in enumerate(self.reserved.safe(c2)):
+                    if e2 <= ready or s2 >= end:
+                        continue
+                    dep = max(ready, s2)
+                    arrive = dep + m + (self.timing.restart if dep > ready + EPS and not stops else 0.0)
+                    if arrive > end + EPS or arrive >= e2:
+                        continue
+                    key = (c2, d, j2)
+                    if arrive < best.get(key, INF) - EPS:
+                        best[key] = arrive
+                        states.append((nx, ny, d, arrive, dep, s_id, dep - ready))
+                        heapq.heappush(heap, (arrive + h[ny, nx], len(states) - 1))
+        return found
+
+
+def _route(name: str, states: list[_State], last: int, alone_s: float, expanded: int) -> TimedRoute:
+    """The timed route of the state chain ending at `last`."""
+    chain = []
+    s = last
+    while s >= 0:
+        chain.append(states[s])
+        s = states[s][5]
+    chain.reverse()
+    cells, arrive, leave = [], [], []
+    for x, y, _, t, dep, _, _ in chain:
+        if cells and (x, y) == tuple(cells[-1]):
+            continue  # a seed of the next leg, where the last one ended
+        if leave:
+            leave[-1] = dep
+        cells.append((x, y))
+        arrive.append(t)
+        leave.append(INF)
+    return TimedRoute(name, np.array(cells, dtype=np.int64).reshape(-1, 2), np.array(arrive), np.array(leave),
+                      float(arrive[-1]), alone_s, float(sum(c[6] for c in chain)), expanded)
+
+
+def _plan_one(member: FleetMember, free: np.ndarray, moves: Neighbourhood, resolution: float,
+              reserved: _Reservations, max_expansions: int) -> tuple[list[int], list[_State], _Search]:
+    timing = _Timing.of(member.vehicle, moves, resolution, member.start_heading)
+    search = _Search(free, moves, timing, reserved, max_expansions)
+    states: list[_State] = []
+    seeds = [(0.0, member.start[0], member.start[1], -1, -1)]
+    found: list[int] = []
+    goals = member.goals or (member.start,)  # no goals: it stays (or makes way and comes back)
+    for i, goal in enumerate(goals):
+        found = search.leg(seeds, tuple(goal), i == len(goals) - 1, states)
+        if not found:
+            return [], states, search
+        seeds = [(states[s][3], states[s][0], states[s][1], states[s][2], s) for s in found]
+    return found, states, search
+
+
+def plan_fleet(blocked: np.ndarray, resolution: float, members: list[FleetMember], *, connectivity: int = 4,
+               gap_m: float = 0.3, start_hold_s: float = START_HOLD_S, max_expansions: int = MAX_EXPANSIONS,
+               max_restarts: int = MAX_RESTARTS, max_nodes: int = MAX_NODES) -> FleetPlan:
+    """Timed routes for `members` on the map `blocked[y, x]` (cells of `resolution` metres) that keep every
+    two rovers' centres at least their radii plus `gap_m` apart; raises NoRouteError naming the rover that
+    found none (alone, or around the others).
+
+    Prioritized planning first (the rovers with the longest routes alone first); where that fails after
+    `max_restarts` priority escalations, conflict-based search (CBS, Sharon et al. 2015) with interval
+    constraints: from every rover's route alone, the earliest conflict between two is resolved both ways,
+    one rover kept out of its cell for as long as the other holds its own, best sum of travel times first.
+
+    Parameters:
+        blocked (bool[H, W]): obstacles (each rover's footprint is inflated onto it here).
+        resolution (float): metres per cell.
+        members (list[FleetMember]): the rovers; routes come back in this order.
+        connectivity (int, 4): 4 or 8 neighbours.
+        gap_m (float, 0.3): clearance kept between two footprints, for the vehicles' tracking error.
+        start_hold_s (float, START_HOLD_S): how long a rover not yet planned holds its start cell.
+        max_expansions (int, MAX_EXPANSIONS): per rover and search.
+        max_restarts (int, MAX_RESTARTS): priority escalations before conflict-based search.
+        max_nodes (int, MAX_NODES): conflict-based search nodes before giving up.
+    """
+    t0 = time.perf_counter()
+    fleet = _Fleet(np.asarray(blocked, dtype=bool), resolution, members, neighbourhood(connectivity), gap_m,
+                   max_expansions)
+    routes, order, restarts = fleet.prioritized(start_hold_s, max_restarts)
+    if routes is None:
+        routes = fleet.conflict_based(max_nodes)
+    return FleetPlan(routes, order, sum(r.travel_s for r in routes), max(r.travel_s for r in routes),
+                     float(sum(fleet.alone)), restarts, time.perf_counter() - t0,
+                     [m.vehicle.radius_m for m in members], resolution)
+
+
+class _Fleet:
+    """The members, their free cells, their routes alone and the conflict distances between them."""
+
+    def __init__(self, blocked: np.ndarray, resolution: float, members: list[FleetMember], moves: Neighbourhood,
+                 gap_m: float, max_expansions: int) -> None:
+        self.members, self.moves, self.resolution, self.max_expansions = members, moves, resolution, max_expansions
+        grid = GridMap(blocked, resolution)
+        self.frees = [~planning_grid(grid, m.vehicle.radius_m) for m in members]
+        self.h, self.w = blocked.shape
+        for m, free in zip(members, self.frees, strict=True):
+            for cell, what in [(m.start, "start"), *((g, "goal") for g in m.goals)]:
+                x, y = cell
+                if not (0 <= x < self.w and 0 <= y < self.h) or not free[y, x]:
+                    raise NoRouteError(f"{m.name}: {what} {list(cell)} is inside an obstacle (or off the map)")
+        for what, cells in (("starts", [tuple(m.start) for m in members]),
+                            ("ends", [tuple(m.goals[-1]) if m.goals else tuple(m.start) for m in members])):
+            for i, cell in enumerate(cells):
+                if cell in cells[:i]:
+                    raise NoRouteError(f"{members[i].name}: {what} on the same cell as "
+                                       f"{members[cells.index(cell)].name}, {list(cell)}")
+        reach = float(moves.step.max())  # a centre is never further than a move from a cell it occupies
+        r = [m.vehicle.radius_m for m in members]
+        # Conflict distance in cells between each two rovers, and the reservation disk of each (against the
+        # widest rover).
+        self.apart = (np.add.outer(r, r) + gap_m) / resolution + reach
+        self.disks = [_disk((ri + max(r) + gap_m) / resolution + reach) for ri in r]
+        self.alone: list[float] = []
+        self.alone_routes: list[TimedRoute] = []
+        for i, m in enumerate(members):
+            route = self._plan(i, _Reservations())
+            if route is None:
+                raise NoRouteError(f"{m.name}: no route to its goals even with no other rover in the map")
+            route.alone_s = route.travel_s
+            self.alone_routes.append(route)
+            self.alone.append(route.travel_s)
+
+    def _plan(self, i: int, reserved: _Reservations) -> TimedRoute | None:
+        """Rover i's fastest route around `reserved`, or None."""
+        member = self.members[i]
+        found, states, search = _plan_one(member, self.frees[i], self.moves, self.resolution, reserved,
+                                          self.max_expansions)
+        if not found:
+            return None
+        alone = self.alone[i] if i < len(self.alone) else math.nan
+        return _route(member.name, states, found[0], alone, search.expanded)
+
+    def prioritized(self, start_hold_s: float, max_restarts: int) -> tuple[list[TimedRoute] | None, list[int], int]:
+        """Routes planned one after another around the ones before (priority escalation where one finds
+        none); None after `max_restarts` escalations. Also the order and the escalations tried."""
+        order = sorted(range(len(self.members)), key=lambda i: -self.alone[i])  # least slack first
+        for restarts in range(max_restarts + 1):
+            routes: dict[int, TimedRoute] = {}
+            failed = None
+            for n, i in enumerate(order):
+                reserved = _Reservations()
+                for j, route in routes.items():
+                    for (x, y), a, b in zip(*_occupancy(route), strict=True):
+                        _reserve_cells(reserved, self.disks[j], int(x), int(y), self.w, self.h, float(a), float(b))
+                for j in order[n + 1:]:  # not planned yet: at its start for a while
+                    sx, sy = self.members[j].start
+                    _reserve_cells(reserved, self.disks[j], sx, sy, self.w, self.h, 0.0, start_hold_s)
+                route = self._plan(i, reserved)
+                if route is None:
+                    failed = i
+                    break
+                routes[i] = route
+            if failed is None:
+                return [routes[i] for i in range(len(self.members))], order, restarts
+            if order[0] == failed:
+                break
+            order = [failed, *(i for i in order if i != failed)]
+        return None, order, restarts
+
+    def conflict_based(self, max_nodes: int) -> list[TimedRoute]:
+        """CBS from every rover's route alone; NoRouteError after `max_nodes` nodes."""
+        root = list(self.alone_routes)
+        heap: list[tuple[float, int, list[TimedRoute], dict[int, list[tuple[int, float, float]]]]] = [
+            (sum(r.travel_s for r in root), 0, root, {})]  # type: ignore[misc]
+        pushed = 1
+        while heap and pushed <= max_nodes:
+            _, _, routes, constraints = heapq.heappop(heap)
+            conflict = self.first_conflict(routes)
+            if conflict is None:
+                return routes
+            for i, cell, t0, t1 in conflict:
+                mine = [*constraints.get(i, []), (cell, t0, t1)]
+                reserved = _Reservations()
+                for c, a, b in mine:
+                    reserved.add(np.array([c]), a, b)
+                route = self._plan(i, reserved)
+                if route is None:
+                    continue
+                child = list(routes)
+                child[i] = route
+                heapq.heappush(heap, (sum(r.travel_s for r in child), pushed, child, {**constraints, i: mine}))
+                pushed += 1
+        raise NoRouteError(f"no conflict-free routes for the fleet within {max_nodes} search nodes "
+                           f"({', '.join(m.name for m in self.members)})")
+
+    def first_conflict(self, routes: list[TimedRoute]) -> tuple[tuple[int, int, float, float], ...] | None:
+        """The earliest time two routes hold cells closer than their conflict distance: the two ways to
+        resolve it, (rover, its cell's flat index, from, until) to keep each out of its cell while the
+        other holds its own; None if no two do."""
+        occ = [_occupancy(r) for r in routes]
+        best = None
+        for a in range(len(routes)):
+            for b in range(a + 1, len(routes)):
+                (ca, a0, a1), (cb, b0, b1) = occ[a], occ[b]
+                close = np.hypot(*(ca[:, None, :] - cb[None, :, :]).transpose(2, 0, 1)) < self.apart[a, b]
+                both = close & (a0[:, None] < b1[None, :]) & (b0[None, :] < a1[:, None])
+                if not both.any():
+                    continue
+                start = np.where(both, np.maximum(a0[:, None], b0[None, :]), INF)
+                ia, ib = np.unravel_index(int(np.argmin(start)), start.shape)
+                if best is None or start[ia, ib] < best[0]:
+                    best = (float(start[ia, ib]), a, b, int(ia), int(ib))
+        if best is None:
+            return None
+        _, a, b, ia, ib = best
+        (ca, a0, a1), (cb, b0, b1) = occ[a], occ[b]
+        return ((a, int(ca[ia, 1]) * self.w + int(ca[ia, 0]), float(b0[ib]), float(b1[ib])),
+                (b, int(cb[ib, 1]) * self.w + int(cb[ib, 0]), float(a0[ia]), float(a1[ia])))
+
+
+def _occupancy(route: TimedRoute) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What `route` holds: each cell from the start of the move into it to the end of the move out of it (the
+    start from 0, the last for ever), as (cells, from, until)."""
+    t0 = np.concatenate([[0.0], route.leave_s[:-1]])
+    t1 = np.concatenate([route.arrive_s[1:], [INF]])
+    return route.cells, t0, t1
+
+
+def _reserve_cells(reserved: _Reservations, disk: np.ndarray, x: int, y: int, w: int, h: int, t0: float,
+                   t1: float) -> None:
+    xs, ys = disk[:, 0] + x, disk[:, 1] + y
+    ok = (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
+    reserved.add(ys[ok] * w + xs[ok], t0, t1)
+
+
+def fleet_conflicts(plan: FleetPlan, gap_m: float, step_s: float = 0.02) -> list[tuple[str, str, float, float]]:
+    """Every pair of rovers whose centres come closer than their radii plus `gap_m`, sampled every `step_s`
+    seconds of the plan (independently of how it was planned): (name, name, time, distance m) at their
+    closest; [] when none do."""
+    out = []
+    times = np.arange(0.0, plan.makespan_s + step_s, step_s)
+    tracks = [np.array([r.position(float(t)) for t in times]) for r in plan.routes]
+    for a in range(len(plan.routes)):
+        for b in range(a + 1, len(plan.routes)):
+            d = np.hypot(*(tracks[a] - tracks[b]).T) * plan.resolution
+            k = int(np.argmin(d))
+            if d[k] < plan.radii_m[a] + plan.radii_m[b] + gap_m - EPS:
+                out.append((plan.routes[a].name, plan.routes[b].name, float(times[k]), float(d[k])))
+    return out

@@ -1,0 +1,136 @@
+"""Fleet planning (planning/fleet.py): conflict-free timed routes, checked by sampling the rovers' positions
+independently of how they were planned, and a fleet of one against the Dijkstra oracle."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from dijkstra_oracle import move_allowed, oracle_tour_cost
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from rover_planner.common.errors import NoRouteError
+from rover_planner.planning.fleet import FleetMember, FleetPlan, fleet_conflicts, plan_fleet
+from rover_planner.planning.planner import pivot_model
+from rover_planner.planning.settings import VehicleSettings
+
+GAP = 0.5
+
+
+def assert_valid(plan: FleetPlan, blocked: np.ndarray, members: list[FleetMember], gap_m: float = GAP) -> None:
+    """Every route starts on its start, moves between neighbouring free cells at no more than cruise speed,
+    visits its goals in order and ends on the last; and no two rovers ever come too close."""
+    for route, m in zip(plan.routes, members, strict=True):
+        cells = route.cells
+        assert tuple(cells[0]) == m.start and tuple(cells[-1]) == (m.goals[-1] if m.goals else m.start)
+        step_s = plan.resolution / m.vehicle.speed_m_s
+        for i in range(len(cells) - 1):
+            (x, y), (nx, ny) = cells[i], cells[i + 1]
+            assert move_allowed(blocked, int(x), int(y), int(nx - x), int(ny - y)), (route.name, i)
+            assert route.arrive_s[i] <= route.leave_s[i] + 1e-9
+            assert route.arrive_s[i + 1] - route.leave_s[i] >= math.hypot(nx - x, ny - y) * step_s - 1e-9
+        visited = [tuple(c) for c in cells]
+        at = 0
+        for goal in m.goals:
+            at = visited.index(goal, at)
+        assert route.travel_s >= route.alone_s - 1e-9
+    assert plan.sum_s >= plan.lower_bound_s - 1e-9
+    assert plan.makespan_s == max(r.travel_s for r in plan.routes)
+    assert fleet_conflicts(plan, gap_m) == []
+
+
+def corridor_with_bay() -> np.ndarray:
+    """A corridor 7 cells long, one wide, with a bay two cells deep off its middle."""
+    free = np.zeros((3, 7), dtype=bool)
+    free[0, :] = True
+    free[1:, 3] = True
+    return ~free
+
+
+def test_two_rovers_swap_the_ends_of_a_corridor_by_its_bay():
+    blocked = corridor_with_bay()
+    members = [FleetMember("a", (0, 0), ((6, 0),)), FleetMember("b", (6, 0), ((0, 0),))]
+    plan = plan_fleet(blocked, 1.0, members, gap_m=GAP)
+    assert_valid(plan, blocked, members)
+    # Head-on, one of them must step into the bay and let the other by.
+    assert any((3, 2) in map(tuple, r.cells) for r in plan.routes)
+    assert plan.restarts > 0  # priorities alone cannot do it: whoever goes first traps the other
+
+
+def test_four_rovers_cross_one_intersection():
+    free = np.zeros((9, 9), dtype=bool)
+    free[4, :] = free[:, 4] = True
+    blocked = ~free
+    members = [FleetMember("west", (0, 4), ((8, 4),)), FleetMember("east", (8, 4), ((0, 4),), start_heading=270.0),
+               FleetMember("south", (4, 0), ((4, 8),)), FleetMember("north", (4, 8), ((4, 0),))]
+    with pytest.raises(NoRouteError):
+        plan_fleet(blocked, 1.0, members, gap_m=GAP, max_nodes=50)  # crossings with no room to pass: none
+    free[3:6, :] = free[:, 3:6] = True  # arms three cells wide: each rover keeps to its right
+    members = [FleetMember("west", (0, 3), ((8, 3),)), FleetMember("south", (5, 0), ((5, 8),)),
+               FleetMember("east", (8, 5), ((0, 5),)), FleetMember("north", (3, 8), ((3, 0),))]
+    plan = plan_fleet(~free, 1.0, members, gap_m=0.2)
+    assert_valid(plan, ~free, members, 0.2)
+    assert plan.sum_s > plan.lower_bound_s  # they cannot all cross at once: someone gives way
+
+
+def test_a_fleet_of_one_is_timed_as_the_single_rover_search_prices_it():
+    blocked = np.zeros((6, 6), dtype=bool)
+    blocked[1:5, 2] = True
+    vehicle = VehicleSettings(speed_m_s=1.5, accel_m_s2=0.8, pivot_rate_deg_s=45.0)
+    member = FleetMember("solo", (0, 0), ((5, 5), (3, 0)), start_heading=90.0, vehicle=vehicle)
+    plan = plan_fleet(blocked, 0.25, [member])
+    model = pivot_model(vehicle)
+    per_s = vehicle.speed_m_s / 0.25
+    cells = oracle_tour_cost(blocked, (0, 0), [(5, 5), (3, 0)], 4, lambda d: per_s * float(model.lost_s(d)), 90.0,
+                             lambda d: per_s * float(model.start_s(d)))
+    assert cells is not None
+    assert plan.routes[0].travel_s == pytest.approx(cells / per_s)
+    assert plan.routes[0].travel_s == plan.lower_bound_s and plan.routes[0].waits_s == 0.0
+
+
+@st.composite
+def fleets(draw: st.DrawFn) -> tuple[np.ndarray, list[FleetMember], int]:
+    size = draw(st.integers(5, 8))
+    blocked = np.array(draw(st.lists(st.booleans(), min_size=size * size, max_size=size * size)),
+                       dtype=bool).reshape(size, size) & (draw(st.integers(0, 3)) > 0)
+    free = [(x, y) for y in range(size) for x in range(size) if not blocked[y, x]]
+    n = draw(st.integers(2, 4))
+    assume(len(free) >= 2 * n)
+    starts = draw(st.lists(st.sampled_from(free), min_size=n, max_size=n, unique=True))
+    ends = draw(st.lists(st.sampled_from(free), min_size=n, max_size=n, unique=True))
+    members = [FleetMember(f"r{i}", s, (e,), start_heading=draw(st.sampled_from([None, 0.0, 90.0])))
+               for i, (s, e) in enumerate(zip(starts, ends, strict=True))]
+    return blocked, members, draw(st.sampled_from([4, 8]))
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(fleets())
+def test_any_plan_keeps_the_rovers_apart(problem):
+    blocked, members, connectivity = problem
+    try:
+        plan = plan_fleet(blocked, 1.0, members, connectivity=connectivity, gap_m=GAP, max_nodes=200)
+    except NoRouteError:
+        assume(False)  # walled in, or no way found within the bounds: nothing to check
+        return
+    assert_valid(plan, blocked, members)
+    again = plan_fleet(blocked, 1.0, members, connectivity=connectivity, gap_m=GAP, max_nodes=200)
+    assert [r.cells.tolist() for r in again.routes] == [r.cells.tolist() for r in plan.routes]
+    assert [r.arrive_s.tolist() for r in again.routes] == [r.arrive_s.tolist() for r in plan.routes]
+
+
+@pytest.mark.parametrize(("members", "message"), [
+    ([FleetMember("a", (0, 0), ((3, 0),)), FleetMember("b", (0, 0), ((1, 0),))],
+     "b: starts on the same cell as a, [0, 0]"),
+    ([FleetMember("a", (0, 0), ((3, 0),)), FleetMember("b", (1, 0), ((3, 0),))],
+     "b: ends on the same cell as a, [3, 0]"),
+    ([FleetMember("a", (0, 0), ((2, 1),))], "a: goal [2, 1] is inside an obstacle (or off the map)"),
+    ([FleetMember("a", (0, 0), ((9, 0),))], "a: goal [9, 0] is inside an obstacle (or off the map)"),
+])
+def test_a_fleet_that_cannot_be_planned_names_the_rover(members, message):
+    blocked = np.zeros((2, 4), dtype=bool)
+    blocked[1, 2] = True
+    with pytest.raises(NoRouteError) as e:
+        plan_fleet(blocked, 1.0, members)
+    assert str(e.value) == message

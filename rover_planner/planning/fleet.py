@@ -58,6 +58,7 @@ from rover_planner.planning.moves import Neighbourhood, angle_between, neighbour
 from rover_planner.planning.planner import pivot_model, planning_grid
 from rover_planner.planning.search_core import SearchWorkspace
 from rover_planner.planning.settings import VehicleSettings
+from rover_planner.planning.turn_cost import TurnCosts
 
 INF = math.inf
 EPS = 1e-9
@@ -175,22 +176,29 @@ class _Timing:
 
 
 class _Reservations:
-    """Per cell (flat index), the merged time intervals planned rovers make it unsafe, and its safe ones."""
+    """Per cell (flat index), the time intervals planned rovers make it unsafe, and its safe ones: added in
+    bulk, indexed by cell (sorted once) when first asked."""
 
     def __init__(self) -> None:
-        self.busy: dict[int, list[tuple[float, float]]] = {}
+        self._chunks: list[tuple[np.ndarray, float, float]] = []
+        self._index: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._safe: dict[int, list[tuple[float, float]]] = {}
 
     def add(self, cells: np.ndarray, t0: float, t1: float) -> None:
-        for c in cells.tolist():
-            self.busy.setdefault(c, []).append((t0, t1))
-            self._safe.pop(c, None)
+        self._chunks.append((np.asarray(cells, dtype=np.int64), t0, t1))
+        self._index = None
+        self._safe.clear()
 
     def safe(self, c: int) -> list[tuple[float, float]]:
+        """The cell's safe intervals, in order: [(from, until)], the last until inf unless it is held for ever."""
         got = self._safe.get(c)
         if got is None:
+            if self._index is None:
+                self._build()
+            keys, order, t0, t1 = self._index  # type: ignore[misc]
+            lo, hi = np.searchsorted(keys, [c, c + 1])
             got, t = [], 0.0
-            for b0, b1 in sorted(self.busy.get(c, ())):
+            for b0, b1 in sorted(zip(t0[order[lo:hi]].tolist(), t1[order[lo:hi]].tolist(), strict=True)):
                 if b0 > t + EPS:
                     got.append((t, b0))
                 t = max(t, b1)
@@ -198,6 +206,17 @@ class _Reservations:
                 got.append((t, INF))
             self._safe[c] = got
         return got
+
+    def _build(self) -> None:
+        if not self._chunks:
+            empty = np.zeros(0)
+            self._index = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), empty, empty)
+            return
+        cells = np.concatenate([c for c, _, _ in self._chunks])
+        t0 = np.concatenate([np.full(len(c), a) for c, a, _ in self._chunks])
+        t1 = np.concatenate([np.full(len(c), b) for c, _, b in self._chunks])
+        order = np.argsort(cells, kind="stable")
+        self._index = (cells[order], order, t0, t1)
 
 
 def _disk(distance_cells: float) -> np.ndarray:
@@ -209,63 +228,82 @@ def _disk(distance_cells: float) -> np.ndarray:
 
 
 class _Search:
-    """SIPP for one rover over its own free cells, around `reserved`."""
+    """SIPP for one rover over its own free cells (kept across its searches: neighbours, heuristics)."""
 
-    def __init__(self, free: np.ndarray, moves: Neighbourhood, timing: _Timing, reserved: _Reservations,
-                 max_expansions: int) -> None:
-        self.free, self.moves, self.timing, self.reserved = free, moves, timing, reserved
+    def __init__(self, free: np.ndarray, moves: Neighbourhood, vehicle: VehicleSettings, resolution: float,
+                 start_heading: float | None, max_expansions: int) -> None:
+        self.free, self.moves = free, moves
+        self.timing = _Timing.of(vehicle, moves, resolution, start_heading)
         self.h, self.w = free.shape
         self.max_expansions = max_expansions
         self.expanded = 0
         self.workspace = SearchWorkspace(~free, moves, 1)
         self._fields: dict[tuple[int, int], np.ndarray] = {}
-        self._speed = float(timing.move[0])  # seconds per cell straight
+        per_cell_s = float(self.timing.move[0])  # seconds per cell straight: TurnCosts' cells to seconds
+        self._turn_bound_s = TurnCosts.travel_time(moves, pivot_model(vehicle), resolution).bound * per_cell_s
+        self._per_cell_s = per_cell_s
+        self._moves_from: dict[int, list[tuple[int, int, int, int]]] = {}
+
+    def _neighbours(self, c: int) -> list[tuple[int, int, int, int]]:
+        """(heading, x, y, flat index) of every move from cell `c` into a free cell, never cutting a blocked
+        corner (worked out the first time the search stands there)."""
+        got = self._moves_from.get(c)
+        if got is None:
+            y, x = divmod(c, self.w)
+            free, got = self.free, []
+            for d in range(self.moves.connectivity):
+                dx, dy = int(self.moves.dx[d]), int(self.moves.dy[d])
+                nx, ny = x + dx, y + dy
+                if not (0 <= nx < self.w and 0 <= ny < self.h) or not free[ny, nx]:
+                    continue
+                if dx and dy and not (free[y, nx] and free[ny, x]):
+                    continue
+                got.append((d, nx, ny, ny * self.w + nx))
+            self._moves_from[c] = got
+        return got
 
     def _h(self, goal: tuple[int, int]) -> np.ndarray:
-        """Seconds to `goal` at cruise speed ignoring turns and other rovers, per cell (inf: unreachable)."""
+        """Seconds to `goal` at least, per heading entered in (the last row: the start's) and cell: the exact
+        distance over cells at cruise speed plus the least the turns still needed cost (turn_cost.py's bound);
+        inf where the goal cannot be reached. Admissible and consistent: waiting only adds."""
         got = self._fields.get(goal)
         if got is None:
             dist = self.workspace.distance_field(goal).dist.reshape(self.h + 2, self.w + 2)[1:-1, 1:-1]
-            got = self._fields[goal] = dist * self._speed
+            ys, xs = np.mgrid[0:self.h, 0:self.w]
+            dx, dy = goal[0] - xs, goal[1] - ys
+            cls = ((np.sign(dx) + 1) * 3 + (np.sign(dy) + 1)) * 3 + (np.sign(np.abs(dx) - np.abs(dy)) + 1)
+            turns = self._turn_bound_s[:, cls]  # [K, H, W]
+            got = np.concatenate([turns, np.zeros((1, self.h, self.w))]) + dist * self._per_cell_s
+            self._fields[goal] = got
         return got
 
-    def _moves_from(self, x: int, y: int) -> list[tuple[int, int, int]]:
-        """(heading, x, y) of every move from (x, y) into a free cell, never cutting a blocked corner."""
-        out = []
-        for d in range(self.moves.connectivity):
-            dx, dy = int(self.moves.dx[d]), int(self.moves.dy[d])
-            nx, ny = x + dx, y + dy
-            if not (0 <= nx < self.w and 0 <= ny < self.h) or not self.free[ny, nx]:
-                continue
-            if dx and dy and not (self.free[y, nx] and self.free[ny, x]):
-                continue
-            out.append((d, nx, ny))
-        return out
-
     def leg(self, seeds: list[tuple[float, int, int, int, int]], goal: tuple[int, int], final: bool,
-            states: list[_State]) -> list[int]:
-        """States reaching `goal` (on the last goal: in a safe interval that never ends), the earliest first
-        and then one per heading arriving within a pivot of it; [] if none. `seeds`: (time, x, y, heading,
-        parent state) to start from (heading -1: the start heading); `states` grows with the states pushed."""
+            reserved: _Reservations, states: list[_State]) -> list[int]:
+        """States reaching `goal` (on the last goal: in a safe interval that never ends) around `reserved`,
+        the earliest first and then one per heading arriving within a pivot of it; [] if none. `seeds`: (time,
+        x, y, heading, parent state) to start from (heading -1: the start heading); `states` grows with the
+        states pushed."""
         h = self._h(goal)
         w = self.w
         heap: list[tuple[float, int]] = []
         best: dict[tuple[int, int, int], float] = {}
         for t, x, y, k, parent in seeds:
             c = y * w + x
-            for j, (s, e) in enumerate(self.reserved.safe(c)):
-                if s - EPS <= t < e and math.isfinite(h[y, x]):
+            for j, (s, e) in enumerate(reserved.safe(c)):
+                if s - EPS <= t < e and math.isfinite(h[k, y, x]):
                     states.append((x, y, k, t, t, parent, 0.0))
                     best[(c, k, j)] = t
-                    heapq.heappush(heap, (t + h[y, x], len(states) - 1))
+                    heapq.heappush(heap, (t + h[k, y, x], len(states) - 1))
         found: list[int] = []
         headings_found: set[int] = set()
         slack = float(self.timing.turn.max())
+        move, turn_of, pivot_of, first = self.timing.move, self.timing.turn, self.timing.pivot, self.timing.first
+        restart = self.timing.restart
         while heap:
             f, s_id = heapq.heappop(heap)
             x, y, k, t = states[s_id][:4]
             c = y * w + x
-            intervals = self.reserved.safe(c)
+            intervals = reserved.safe(c)
             j = next(i for i, (s, e) in enumerate(intervals) if s - EPS <= t < e)
             if best.get((c, k, j), INF) < t - EPS:
                 continue  # a stale entry: an earlier arrival in this state was pushed since
@@ -282,27 +320,40 @@ class _Search:
             self.expanded += 1
             if self.expanded > self.max_expansions:
                 return []
-            for d, nx, ny in self._moves_from(x, y):
-                if not math.isfinite(h[ny, nx]):
+            for d, nx, ny, c2 in self._neighbours(c):
+                h2 = h[d, ny, nx]
+                if h2 == INF:
                     continue
-                turn = float(self.timing.first[d] if k < 0 else self.timing.turn[k, d])
-                stops = k < 0 or bool(self.timing.pivot[k, d])
-                ready = t + turn
-                m = float(self.timing.move[d])
-                c2 = ny * w + nx
-                for j2, (s2, e2) in enumerate(self.reserved.safe(c2)):
+                ready = t + float(first[d] if k < 0 else turn_of[k, d])
+                stops = k < 0 or bool(pivot_of[k, d])
+                m = float(move[d])
+                for j2, (s2, e2) in enumerate(reserved.safe(c2)):
                     if e2 <= ready or s2 >= end:
                         continue
                     dep = max(ready, s2)
-                    arrive = dep + m + (self.timing.restart if dep > ready + EPS and not stops else 0.0)
+                    arrive = dep + m + (restart if dep > ready + EPS and not stops else 0.0)
                     if arrive > end + EPS or arrive >= e2:
                         continue
                     key = (c2, d, j2)
                     if arrive < best.get(key, INF) - EPS:
                         best[key] = arrive
                         states.append((nx, ny, d, arrive, dep, s_id, dep - ready))
-                        heapq.heappush(heap, (arrive + h[ny, nx], len(states) - 1))
+                        heapq.heappush(heap, (arrive + h2, len(states) - 1))
         return found
+
+    def plan(self, member: FleetMember, reserved: _Reservations) -> tuple[list[int], list[_State]]:
+        """The states of `member`'s fastest route through its goals around `reserved` ([] found if none)."""
+        self.expanded = 0
+        states: list[_State] = []
+        seeds = [(0.0, member.start[0], member.start[1], -1, -1)]
+        found: list[int] = []
+        goals = member.goals or (member.start,)  # no goals: it stays (or makes way and comes back)
+        for i, goal in enumerate(goals):
+            found = self.leg(seeds, tuple(goal), i == len(goals) - 1, reserved, states)
+            if not found:
+                return [], states
+            seeds = [(states[s][3], states[s][0], states[s][1], states[s][2], s) for s in found]
+        return found, states
 
 
 def _route(name: str, states: list[_State], last: int, alone_s: float, expanded: int) -> TimedRoute:
@@ -324,22 +375,6 @@ def _route(name: str, states: list[_State], last: int, alone_s: float, expanded:
         leave.append(INF)
     return TimedRoute(name, np.array(cells, dtype=np.int64).reshape(-1, 2), np.array(arrive), np.array(leave),
                       float(arrive[-1]), alone_s, float(sum(c[6] for c in chain)), expanded)
-
-
-def _plan_one(member: FleetMember, free: np.ndarray, moves: Neighbourhood, resolution: float,
-              reserved: _Reservations, max_expansions: int) -> tuple[list[int], list[_State], _Search]:
-    timing = _Timing.of(member.vehicle, moves, resolution, member.start_heading)
-    search = _Search(free, moves, timing, reserved, max_expansions)
-    states: list[_State] = []
-    seeds = [(0.0, member.start[0], member.start[1], -1, -1)]
-    found: list[int] = []
-    goals = member.goals or (member.start,)  # no goals: it stays (or makes way and comes back)
-    for i, goal in enumerate(goals):
-        found = search.leg(seeds, tuple(goal), i == len(goals) - 1, states)
-        if not found:
-            return [], states, search
-        seeds = [(states[s][3], states[s][0], states[s][1], states[s][2], s) for s in found]
-    return found, states, search
 
 
 def plan_fleet(blocked: np.ndarray, resolution: float, members: list[FleetMember], *, connectivity: int = 4,
@@ -402,6 +437,8 @@ class _Fleet:
         # widest rover).
         self.apart = (np.add.outer(r, r) + gap_m) / resolution + reach
         self.disks = [_disk((ri + max(r) + gap_m) / resolution + reach) for ri in r]
+        self.searches = [_Search(free, moves, m.vehicle, resolution, m.start_heading, max_expansions)
+                         for m, free in zip(members, self.frees, strict=True)]
         self.alone: list[float] = []
         self.alone_routes: list[TimedRoute] = []
         for i, m in enumerate(members):
@@ -414,13 +451,11 @@ class _Fleet:
 
     def _plan(self, i: int, reserved: _Reservations) -> TimedRoute | None:
         """Rover i's fastest route around `reserved`, or None."""
-        member = self.members[i]
-        found, states, search = _plan_one(member, self.frees[i], self.moves, self.resolution, reserved,
-                                          self.max_expansions)
+        found, states = self.searches[i].plan(self.members[i], reserved)
         if not found:
             return None
         alone = self.alone[i] if i < len(self.alone) else math.nan
-        return _route(member.name, states, found[0], alone, search.expanded)
+        return _route(self.members[i].name, states, found[0], alone, self.searches[i].expanded)
 
     def prioritized(self, start_hold_s: float, max_restarts: int) -> tuple[list[TimedRoute] | None, list[int], int]:
         """Routes planned one after another around the ones before (priority escalation where one finds

@@ -3,7 +3,10 @@ independently of how they were planned, and a fleet of one against the Dijkstra 
 
 from __future__ import annotations
 
+import json
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -11,7 +14,8 @@ from dijkstra_oracle import move_allowed, oracle_tour_cost
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from rover_planner.common.errors import NoRouteError
+from rover_planner.common.errors import MissionError, NoRouteError
+from rover_planner.mission.schema import parse_mission
 from rover_planner.planning.fleet import FleetMember, FleetPlan, fleet_conflicts, plan_fleet
 from rover_planner.planning.planner import pivot_model
 from rover_planner.planning.settings import VehicleSettings
@@ -134,3 +138,59 @@ def test_a_fleet_that_cannot_be_planned_names_the_rover(members, message):
     with pytest.raises(NoRouteError) as e:
         plan_fleet(blocked, 1.0, members)
     assert str(e.value) == message
+
+
+FLEET_MAP = '''origin: {lat: 52.0, lon: 4.37}
+map: {ascii: "......\\n.####.\\n......", resolution: 1.0}
+vehicle: {speed_m_s: 1.0}
+'''
+
+
+@pytest.mark.parametrize(("vehicles", "message"), [
+    ("- {name: a, start: [0, 0], goal: [5, 2]}\n- {name: b, start: [0, 0], goal: [0, 2]}",
+     "vehicles[1].start = [0, 0]: the same as vehicles[0] (a)'s"),
+    ("- {name: a, start: [0, 0], goal: [5, 2]}\n- {name: b, sysid: 1, start: [1, 0], goal: [0, 2]}",
+     "vehicles[1].sysid = 1: the same as vehicles[0] (a)'s"),
+    ("- {name: a, start: [0, 0], goal: [5, 2]}\n- {name: a, start: [1, 0], goal: [0, 2]}",
+     "vehicles[1].name = 'a': the same as vehicles[0] (a)'s"),
+    ("- {name: a, start: [0, 0], goal: [5, 2]}\n- {name: b, start: [1, 1], goal: [0, 2]}",
+     "vehicles[1].start = [1, 1]: inside an obstacle"),
+    ("- {name: a, start: [0, 0], goals: [[5, 2], [9, 9]]}", "vehicles[0].goals[1] = [9, 9]: outside the 6x3 map"),
+    ("- {name: a, start: [0, 0], goal: [5, 2], sysid: 300}", "vehicles[0].sysid = 300: must be between 1 and 255"),
+    ("- {name: a, start: [0, 0], goal: [5, 2], vehicle: {radius_m: -1}}",
+     "vehicles[0].vehicle.radius_m = -1: must be >= 0"),
+    ("[]", "vehicles = []: must be a non-empty list of rovers"),
+])
+def test_fleet_mission_errors_name_the_rover(vehicles, message):
+    text = FLEET_MAP + "vehicles:\n" + "\n".join("  " + line for line in vehicles.splitlines())
+    with pytest.raises(MissionError) as e:
+        parse_mission(text if vehicles != "[]" else FLEET_MAP + "vehicles: []", "fleet.yaml")
+    assert str(e.value) == f"fleet.yaml: {message}"
+
+
+def test_a_fleet_mission_gives_each_rover_its_own_settings_over_the_missions():
+    m = parse_mission(FLEET_MAP + "vehicles:\n  - {start: [0, 0], goal: [5, 2]}\n"
+                      "  - {start: [5, 2], goal: [0, 0], start_heading: 450, vehicle: {speed_m_s: 2.0}}", "f.yaml")
+    assert [(v.name, v.sysid, v.start_heading, v.vehicle.speed_m_s) for v in m.fleet] == [
+        ("rover1", 1, None, 1.0), ("rover2", 2, 90.0, 2.0)]
+    assert (m.start, m.goals) == ((0, 0), [(5, 2)])  # the first rover's, for what reads one
+    single = parse_mission(FLEET_MAP + "start: [0, 0]\ngoal: [5, 2]", "one.yaml")
+    assert single.fleet == []
+
+
+def test_plan_prints_a_fleet_and_run_refuses_it_in_one_line(tmp_path):
+    from conftest import MISSIONS
+
+    path = MISSIONS / "corridor_swap.yaml"
+    done = subprocess.run([sys.executable, "-m", "rover_planner", "plan", str(path), "--json"], capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout)
+    assert [r["name"] for r in out["rovers"]] == ["west", "east"]
+    assert out["sum_s"] > out["lower_bound_s"] > 0 and out["method"] == "conflict-based"
+    assert all(r["leave_s"][-1] is None and r["cells"][0] == r["start"] for r in out["rovers"])
+    for args in (["run", str(path)], ["plan", str(path), "--out", str(tmp_path / "x.waypoints")]):
+        done = subprocess.run([sys.executable, "-m", "rover_planner", *args], capture_output=True, text=True,
+                              timeout=300)
+        assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
+        assert "fleet mission" in done.stderr and "Traceback" not in done.stderr

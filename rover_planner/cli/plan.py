@@ -17,10 +17,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from rover_planner.common.errors import InputError, PlanningError
+from rover_planner.common.text_table import text_table
 from rover_planner.mission.schema import Mission, load_mission
 
 if TYPE_CHECKING:
     from rover_planner.mission.plan import Plan
+    from rover_planner.planning.fleet import FleetPlan
 
 
 def plan_json(mission: Mission, plan: Plan) -> dict:
@@ -86,6 +88,56 @@ def _summary(mission: Mission, plan: Plan, auto: bool) -> str:
     return "\n".join(lines)
 
 
+def fleet_json(mission: Mission, fleet: FleetPlan) -> dict:
+    """The `plan --json` object of a fleet mission: every rover's timed route and the fleet's figures."""
+    return {
+        "mission": mission.name,
+        "source": mission.source,
+        "resolution_m": mission.grid.resolution,
+        "rovers": [{"name": v.name, "sysid": v.sysid, "start": list(v.start), "goals": [list(g) for g in v.goals],
+                    "cells": r.cells.tolist(), "arrive_s": r.arrive_s.tolist(),
+                    "leave_s": [t if t != float("inf") else None for t in r.leave_s.tolist()],
+                    "travel_s": r.travel_s, "alone_s": r.alone_s, "waits_s": r.waits_s, "expanded": r.expanded}
+                   for v, r in zip(mission.fleet, fleet.routes, strict=True)],
+        "sum_s": fleet.sum_s,
+        "lower_bound_s": fleet.lower_bound_s,
+        "makespan_s": fleet.makespan_s,
+        "method": fleet.method,
+        "priority_escalations": fleet.restarts,
+        "plan_ms": fleet.planning_s * 1000.0,
+    }
+
+
+def _fleet_summary(mission: Mission, fleet: FleetPlan) -> str:
+    g = mission.grid
+    rows = [[v.name, str(v.sysid), str(len(r.cells)), f"{r.travel_s:.1f}", f"{r.alone_s:.1f}", f"{r.waits_s:.1f}"]
+            for v, r in zip(mission.fleet, fleet.routes, strict=True)]
+    return "\n".join([
+        f"fleet mission {mission.name} ({mission.source}): {len(mission.fleet)} rovers on {g.width}x{g.height} "
+        f"cells of {g.resolution} m, planned together in {fleet.planning_s * 1000:.0f} ms ({fleet.method}"
+        f"{f' after {fleet.restarts} priority escalations' if fleet.restarts else ''})",
+        *text_table(["rover", "sysid", "cells", "travel s", "alone s", "waits s"], rows),
+        f"sum of travel times {fleet.sum_s:.1f} s (lower bound {fleet.lower_bound_s:.1f} s: "
+        f"{fleet.sum_s / fleet.lower_bound_s:.3f}x), makespan {fleet.makespan_s:.1f} s",
+    ])
+
+
+def _plan_fleet(args: argparse.Namespace, mission: Mission) -> int:
+    from rover_planner.mission.plan import plan_fleet_mission
+
+    for option, value in (("--out", args.out), ("--png", args.png), ("--algorithm", args.algorithm),
+                          ("--turn-cost", args.turn_cost), ("--compare", args.compare or None)):
+        if value is not None:
+            raise InputError(mission.source, option, "", "not for a fleet mission (yet): its rovers are planned "
+                             "together, on the travel-time cost")
+    try:
+        fleet = plan_fleet_mission(mission, args.connectivity)
+    except PlanningError as e:
+        raise type(e)(f"{mission.source}: {e}") from None
+    print(json.dumps(fleet_json(mission, fleet)) if args.json else _fleet_summary(mission, fleet))
+    return 0
+
+
 def prepare_core() -> None:
     """Load (or, the first time, compile) the search core before anything is timed."""
     from rover_planner.planning.car_lattice import lattice_is_compiled
@@ -126,6 +178,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     _check_outputs(args)
     mission = load_mission(args.mission)
     prepare_core()
+    if mission.fleet:
+        return _plan_fleet(args, mission)
     try:
         plan = plan_mission(mission, args.algorithm, args.connectivity, args.turn_cost)
         plans = [plan]

@@ -24,6 +24,15 @@ if TYPE_CHECKING:
     from rover_planner.telemetry.recorder import Recorder
 
 
+def load_one_rover(path: str) -> Mission:
+    """A mission the vehicle commands drive: one rover (a fleet mission is refused in one line)."""
+    mission = load_mission(path)
+    if mission.fleet:
+        raise InputError(mission.source, "vehicles", f"{len(mission.fleet)} rovers",
+                         "a fleet mission can be planned (rover-planner plan) but not yet driven or uploaded")
+    return mission
+
+
 def _route_for_upload(path: str) -> tuple[GeoPoint, list[GeoPoint], str, Mission | None]:
     """Home and route from a mission (planned now) or a waypoint file, what it was, and the mission."""
     from rover_planner.mission.geo import GeoPoint
@@ -32,7 +41,7 @@ def _route_for_upload(path: str) -> tuple[GeoPoint, list[GeoPoint], str, Mission
     if _is_mission(path):
         from rover_planner.mission.plan import home_point, plan_mission
 
-        mission = load_mission(path)
+        mission = load_one_rover(path)
         prepare_core()
         plan = plan_mission(mission)
         route = [GeoPoint(w.lat, w.lon, 0.0) for w in plan.waypoints[1:]]
@@ -151,7 +160,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from rover_planner.operations.drive import DriveOptions, drive
     from rover_planner.telemetry.run_log import RunLog
 
-    mission = load_mission(args.mission)
+    mission = load_one_rover(args.mission)
     prepare_core()
     settings = replace(mission.planner, algorithm=args.algorithm or mission.planner.algorithm,
                        connectivity=args.connectivity or mission.planner.connectivity)
@@ -186,7 +195,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from rover_planner.operations.service import PlannerService
     from rover_planner.telemetry.run_log import RunLog
 
-    mission = load_mission(args.mission)
+    mission = load_one_rover(args.mission)
     prepare_core()
     rec = _open_recorder(args, "serve")
     log = RunLog(rec, mission)
@@ -222,7 +231,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if args.repeats < 1:
         raise InputError("compare", "--repeats", args.repeats, "must be at least 1")
     for m in args.missions:
-        load_mission(m)  # every mission checked before the first drive
+        load_one_rover(m)  # every mission checked before the first drive
     prepare_core()
     live = _open_live(args)
     try:

@@ -20,6 +20,7 @@ from rover_planner.common.errors import MissionError
 from rover_planner.mission.geo import GeoPoint, cells_to_geo
 from rover_planner.mission.schema import Mission
 from rover_planner.planning.driven_route import DrivableMarks
+from rover_planner.planning.fleet import FleetMember, FleetPlan, plan_fleet
 from rover_planner.planning.planner import plan_route
 from rover_planner.planning.route import RouteMetrics
 
@@ -96,3 +97,25 @@ def home_point(mission: Mission) -> GeoPoint:
     """ArduPilot's home (mission item 0): the start cell's centre at the origin's altitude."""
     p = cells_to_geo(mission.origin, np.array([mission.start]), mission.grid.resolution)[0]
     return GeoPoint(p.lat, p.lon, mission.origin.alt)
+
+
+def plan_fleet_mission(mission: Mission, connectivity: int | None = None) -> FleetPlan:
+    """Every rover of a fleet mission (`vehicles:`) planned together on the map the planner knows
+    (planning/fleet.py); NoRouteError names the rover that found no route.
+
+    Example:
+        >>> from rover_planner.mission.schema import parse_mission
+        >>> m = parse_mission('''
+        ... origin: {lat: 52.0, lon: 4.37}
+        ... map: {ascii: "......\\\\n.####.\\\\n......", resolution: 1.0}
+        ... vehicles:
+        ...   - {name: a, start: [0, 0], goal: [5, 2]}
+        ...   - {name: b, start: [5, 2], goal: [0, 0]}
+        ... ''', "fleet.yaml")
+        >>> fleet = plan_fleet_mission(m)
+        >>> [r.name for r in fleet.routes], fleet.sum_s >= fleet.lower_bound_s
+        (['a', 'b'], True)
+    """
+    members = [FleetMember(v.name, v.start, tuple(v.goals), v.start_heading, v.vehicle) for v in mission.fleet]
+    return plan_fleet(mission.grid.blocked, mission.grid.resolution, members,
+                      connectivity=connectivity or mission.planner.connectivity)

@@ -36,8 +36,22 @@ Cell = tuple[int, int]
 
 
 @dataclass(frozen=True)
+class FleetVehicle:
+    """One rover of a fleet mission (`vehicles:`): its name, MAVLink system id, start pose, goals and settings."""
+
+    name: str
+    sysid: int
+    start: Cell
+    start_heading: float | None
+    goals: list[Cell]
+    vehicle: VehicleSettings
+
+
+@dataclass(frozen=True)
 class Mission:
-    """A loaded, validated mission. `grid` is what the planner knows, `world` the ground truth."""
+    """A loaded, validated mission. `grid` is what the planner knows, `world` the ground truth. A fleet
+    mission (`vehicles:`) lists its rovers in `fleet`; `start`, `start_heading`, `goals` and `vehicle` are then
+    the first rover's."""
 
     source: str
     name: str
@@ -50,6 +64,7 @@ class Mission:
     planner: PlannerSettings = field(default_factory=PlannerSettings)
     vehicle: VehicleSettings = field(default_factory=VehicleSettings)
     files: list[Path] = field(default_factory=list)
+    fleet: list[FleetVehicle] = field(default_factory=list)
 
 
 class _Reader:
@@ -224,7 +239,68 @@ def _cell(r: _Reader, key: str, value: Any, grid: GridMap) -> Cell:
 
 
 _TOP_FIELDS = {"name", "description", "origin", "map", "world", "start", "start_heading", "goal", "goals",
-               "planner", "vehicle"}
+               "planner", "vehicle", "vehicles"}
+_VEHICLE_FIELDS = {"radius_m", "speed_m_s", "accel_m_s2", "pivot_rate_deg_s", "pivot_angle_deg", "pivot_delay_s",
+                   "wp_radius_m", "tracking_m", "overshoot_m", "steering", "turn_radius_m"}
+_FLEET_FIELDS = {"name", "sysid", "start", "start_heading", "goal", "goals", "vehicle"}
+
+
+def _vehicle(v: _Reader, base: VehicleSettings) -> VehicleSettings:
+    """A `vehicle:` section over `base` (the defaults, or a fleet's shared settings)."""
+    overshoot = v.data.get("overshoot_m", "auto" if base.overshoot_m is None else base.overshoot_m)
+    return VehicleSettings(
+        radius_m=v.number("radius_m", base.radius_m, lo=0.0),
+        speed_m_s=v.number("speed_m_s", base.speed_m_s, positive=True),
+        accel_m_s2=v.number("accel_m_s2", base.accel_m_s2, positive=True),
+        pivot_rate_deg_s=v.number("pivot_rate_deg_s", base.pivot_rate_deg_s, positive=True),
+        pivot_angle_deg=v.number("pivot_angle_deg", base.pivot_angle_deg, lo=0.0, hi=180.0),
+        pivot_delay_s=v.number("pivot_delay_s", base.pivot_delay_s, lo=0.0),
+        wp_radius_m=v.number("wp_radius_m", positive=True) if v.has("wp_radius_m") else base.wp_radius_m,
+        tracking_m=v.number("tracking_m", base.tracking_m, lo=0.0),
+        overshoot_m=None if overshoot == "auto" else v.number("overshoot_m", overshoot, lo=0.0),
+        steering=v.text("steering", base.steering, choices=STEERINGS),
+        turn_radius_m=v.number("turn_radius_m", base.turn_radius_m, positive=True),
+    )
+
+
+def _pose_and_goals(r: _Reader, grid: GridMap) -> tuple[Cell, float | None, list[Cell]]:
+    """`start`, `start_heading` and `goal` or `goals` of a mission (or of one of its `vehicles`)."""
+    if not r.has("start"):
+        raise r.fail("start", "is required: the rover's cell [x, y]")
+    start = _cell(r, r.at("start"), r.data["start"], grid)
+    heading = r.number("start_heading") % 360.0 if r.has("start_heading") else None
+    if r.has("goal") == r.has("goals"):
+        raise MissionError(r.source, r.at("goal"), "", "give exactly one of goal: [x, y] or goals: [[x, y], ...]")
+    raw_goals = [r.data["goal"]] if r.has("goal") else r.data["goals"]
+    if not isinstance(raw_goals, list) or not raw_goals:
+        raise r.fail("goals", "must be a non-empty list of cells")
+    goals = [_cell(r, r.at("goal") if r.has("goal") else r.at(f"goals[{i}]"), g, grid)
+             for i, g in enumerate(raw_goals)]
+    return start, heading, goals
+
+
+def _fleet(r: _Reader, grid: GridMap, base: VehicleSettings) -> list[FleetVehicle]:
+    """The `vehicles:` list: each rover's name (default rover1, rover2, ..), sysid (default 1, 2, ..), start pose,
+    goals and `vehicle:` settings over the mission's; two rovers may not share a name, a sysid or a start."""
+    items = r.data["vehicles"]
+    if not isinstance(items, list) or not items:
+        raise r.fail("vehicles", "must be a non-empty list of rovers")
+    fleet: list[FleetVehicle] = []
+    for i, item in enumerate(items):
+        v = _Reader(r.source, item, f"vehicles[{i}]", _FLEET_FIELDS)
+        start, heading, goals = _pose_and_goals(v, grid)
+        rover = FleetVehicle(v.text("name", f"rover{i + 1}"), v.integer("sysid", i + 1), start, heading, goals,
+                             _vehicle(v.sub("vehicle", _VEHICLE_FIELDS), base))
+        if not 1 <= rover.sysid <= 255:
+            raise v.fail("sysid", "must be between 1 and 255")
+        for j, other in enumerate(fleet):
+            for key, mine, theirs in (("name", rover.name, other.name), ("sysid", rover.sysid, other.sysid),
+                                      ("start", rover.start, other.start)):
+                if mine == theirs:
+                    raise MissionError(r.source, v.at(key), _show(list(mine) if key == "start" else mine),
+                                       f"the same as vehicles[{j}] ({other.name})'s")
+        fleet.append(rover)
+    return fleet
 
 
 def parse_mission(text: str, source: str, base: Path | None = None) -> Mission:
@@ -269,19 +345,13 @@ def parse_mission(text: str, source: str, base: Path | None = None) -> Mission:
             true_blocked = blocked | _obstacle_mask(w, w.data.get("obstacles", []), blocked.shape, w.at("obstacles"))
         world = GridMap(true_blocked, resolution)
 
-    if not r.has("start"):
-        raise r.fail("start", "is required: the rover's cell [x, y]")
-    start = _cell(r, "start", r.data["start"], grid)
-    heading = r.number("start_heading") if r.has("start_heading") else None
-    if heading is not None:
-        heading %= 360.0
-    if r.has("goal") == r.has("goals"):
-        raise MissionError(source, "goal", "", "give exactly one of goal: [x, y] or goals: [[x, y], ...]")
-    raw_goals = [r.data["goal"]] if r.has("goal") else r.data["goals"]
-    if not isinstance(raw_goals, list) or not raw_goals:
-        raise r.fail("goals", "must be a non-empty list of cells")
-    key = "goal" if r.has("goal") else "goals"
-    goals = [_cell(r, key if r.has("goal") else f"goals[{i}]", g, grid) for i, g in enumerate(raw_goals)]
+    fleet: list[FleetVehicle] = []
+    if r.has("vehicles"):
+        for key in ("start", "start_heading", "goal", "goals"):
+            if r.has(key):
+                raise r.fail(key, "a fleet mission gives each rover its own, under vehicles:")
+    else:
+        start, heading, goals = _pose_and_goals(r, grid)
 
     p = r.sub("planner", {"algorithm", "connectivity", "cost", "turn_cost_m", "heuristic", "margin_cost",
                           "max_planning_time_s", "max_expansions"})
@@ -302,25 +372,14 @@ def parse_mission(text: str, source: str, base: Path | None = None) -> Mission:
     )
     if planner.heuristic == "manhattan" and planner.connectivity == 8:
         raise p.fail("heuristic", "over-estimates on 8-connected grids; use octile or auto")
-    v = r.sub("vehicle", {"radius_m", "speed_m_s", "accel_m_s2", "pivot_rate_deg_s", "pivot_angle_deg",
-                          "pivot_delay_s", "wp_radius_m", "tracking_m", "overshoot_m", "steering", "turn_radius_m"})
-    vehicle = VehicleSettings(
-        radius_m=v.number("radius_m", 0.0, lo=0.0),
-        speed_m_s=v.number("speed_m_s", 2.0, positive=True),
-        accel_m_s2=v.number("accel_m_s2", 1.0, positive=True),
-        pivot_rate_deg_s=v.number("pivot_rate_deg_s", 60.0, positive=True),
-        pivot_angle_deg=v.number("pivot_angle_deg", 60.0, lo=0.0, hi=180.0),
-        pivot_delay_s=v.number("pivot_delay_s", 0.0, lo=0.0),
-        wp_radius_m=v.number("wp_radius_m", positive=True) if v.has("wp_radius_m") else None,
-        tracking_m=v.number("tracking_m", 0.3, lo=0.0),
-        overshoot_m=None if v.data.get("overshoot_m") == "auto" else v.number("overshoot_m", 0.0, lo=0.0),
-        steering=v.text("steering", "skid", choices=STEERINGS),
-        turn_radius_m=v.number("turn_radius_m", 0.9, positive=True),
-    )
+    vehicle = _vehicle(r.sub("vehicle", _VEHICLE_FIELDS), VehicleSettings())
+    if r.has("vehicles"):
+        fleet = _fleet(r, grid, vehicle)
+        start, heading, goals, vehicle = fleet[0].start, fleet[0].start_heading, fleet[0].goals, fleet[0].vehicle
     name = r.text("name", Path(source).stem)
     if r.has("description"):
         r.text("description")
-    return Mission(source, name, origin, grid, world, start, heading, goals, planner, vehicle, files)
+    return Mission(source, name, origin, grid, world, start, heading, goals, planner, vehicle, files, fleet)
 
 
 def load_mission(path: str | Path) -> Mission:

@@ -28,10 +28,13 @@ When a rover finds no route (or only after `max_expansions`), it is moved to the
 order and the fleet planned again (priority escalation). Priorities cannot solve everything:
 in a head-on swap down a corridor with a bay, whichever rover goes first drives straight
 through and the other is trapped. After `max_restarts` escalations, conflict-based search
-(CBS, Sharon et al. 2015) takes over: from every rover's route alone, the earliest conflict
-between two is resolved both ways (one kept out of its cell for as long as the other holds
-its own, as CCBS's unsafe intervals, taken whole), lowest sum of travel times first, the same
-SIPP as the low level.
+(CBS, Sharon et al. 2015) takes over: from every rover's route alone, the first encounter of
+two (every instant their routes conflict there) is resolved both ways, one giving way to the
+other (kept out of reach of every cell the other holds in it, for as long as it holds it: as
+CCBS's unsafe intervals, taken whole), lowest sum of travel times first, the same SIPP as the
+low level. Giving way per encounter rather than per instant is not CBS's exact branching, so
+the result is conflict-free but not proven the least sum; the benchmark measures the gap to
+the lower bound.
 
 Example (two rovers swapping the ends of a corridor with a two-cell bay off its middle):
     >>> free = np.zeros((3, 7), dtype=bool); free[0, :] = True; free[1:, 3] = True
@@ -69,6 +72,9 @@ MAX_NODES = 2000  # conflict-based search nodes before the fleet counts as unpla
 # A search state: x, y, heading entered in (-1: the start's), arrival time, departure from the parent, the
 # parent state (-1: none), and the seconds waited there for other rovers before that departure.
 _State = tuple[int, int, int, float, float, int, float]
+# A conflict-based search constraint on a rover: keep out of the conflict distance of cell (x, y), which rover j
+# holds, from one time until another.
+_Keep = tuple[int, int, int, float, float]
 
 
 @dataclass(frozen=True)
@@ -139,6 +145,7 @@ class FleetPlan:
         makespan_s (float): when the last rover reaches its last goal.
         lower_bound_s (float): the sum of each rover's travel time alone.
         restarts (int): priority escalations it took.
+        method (str): `prioritized`, or `conflict-based` where priorities failed.
         planning_s (float): wall seconds spent planning.
         radii_m (list[float]): each member's footprint radius (for fleet_conflicts).
         resolution (float): metres per cell.
@@ -150,6 +157,7 @@ class FleetPlan:
     makespan_s: float
     lower_bound_s: float
     restarts: int
+    method: str
     planning_s: float
     radii_m: list[float]
     resolution: float
@@ -385,9 +393,9 @@ def plan_fleet(blocked: np.ndarray, resolution: float, members: list[FleetMember
     found none (alone, or around the others).
 
     Prioritized planning first (the rovers with the longest routes alone first); where that fails after
-    `max_restarts` priority escalations, conflict-based search (CBS, Sharon et al. 2015) with interval
-    constraints: from every rover's route alone, the earliest conflict between two is resolved both ways,
-    one rover kept out of its cell for as long as the other holds its own, best sum of travel times first.
+    `max_restarts` priority escalations, conflict-based search (CBS, Sharon et al. 2015): from every rover's
+    route alone, the first encounter of two is resolved both ways (one gives way to the other there), least
+    sum of travel times first.
 
     Parameters:
         blocked (bool[H, W]): obstacles (each rover's footprint is inflated onto it here).
@@ -404,10 +412,11 @@ def plan_fleet(blocked: np.ndarray, resolution: float, members: list[FleetMember
     fleet = _Fleet(np.asarray(blocked, dtype=bool), resolution, members, neighbourhood(connectivity), gap_m,
                    max_expansions)
     routes, order, restarts = fleet.prioritized(start_hold_s, max_restarts)
+    method = "prioritized"
     if routes is None:
-        routes = fleet.conflict_based(max_nodes)
+        routes, method = fleet.conflict_based(max_nodes), "conflict-based"
     return FleetPlan(routes, order, sum(r.travel_s for r in routes), max(r.travel_s for r in routes),
-                     float(sum(fleet.alone)), restarts, time.perf_counter() - t0,
+                     float(sum(fleet.alone)), restarts, method, time.perf_counter() - t0,
                      [m.vehicle.radius_m for m in members], resolution)
 
 
@@ -437,6 +446,7 @@ class _Fleet:
         # widest rover).
         self.apart = (np.add.outer(r, r) + gap_m) / resolution + reach
         self.disks = [_disk((ri + max(r) + gap_m) / resolution + reach) for ri in r]
+        self.pair_disks = [[_disk(d) for d in row] for row in self.apart]
         self.searches = [_Search(free, moves, m.vehicle, resolution, m.start_heading, max_expansions)
                          for m, free in zip(members, self.frees, strict=True)]
         self.alone: list[float] = []
@@ -487,19 +497,19 @@ class _Fleet:
     def conflict_based(self, max_nodes: int) -> list[TimedRoute]:
         """CBS from every rover's route alone; NoRouteError after `max_nodes` nodes."""
         root = list(self.alone_routes)
-        heap: list[tuple[float, int, list[TimedRoute], dict[int, list[tuple[int, float, float]]]]] = [
-            (sum(r.travel_s for r in root), 0, root, {})]  # type: ignore[misc]
+        heap: list[tuple[float, int, list[TimedRoute], dict[int, list[_Keep]]]] = [
+            (sum(r.travel_s for r in root), 0, root, {})]
         pushed = 1
         while heap and pushed <= max_nodes:
             _, _, routes, constraints = heapq.heappop(heap)
             conflict = self.first_conflict(routes)
             if conflict is None:
                 return routes
-            for i, cell, t0, t1 in conflict:
-                mine = [*constraints.get(i, []), (cell, t0, t1)]
+            for i, keeps in conflict:
+                mine = [*constraints.get(i, []), *keeps]
                 reserved = _Reservations()
-                for c, a, b in mine:
-                    reserved.add(np.array([c]), a, b)
+                for x, y, j, a, b in mine:
+                    _reserve_cells(reserved, self.pair_disks[i][j], x, y, self.w, self.h, a, b)
                 route = self._plan(i, reserved)
                 if route is None:
                     continue
@@ -510,10 +520,14 @@ class _Fleet:
         raise NoRouteError(f"no conflict-free routes for the fleet within {max_nodes} search nodes "
                            f"({', '.join(m.name for m in self.members)})")
 
-    def first_conflict(self, routes: list[TimedRoute]) -> tuple[tuple[int, int, float, float], ...] | None:
-        """The earliest time two routes hold cells closer than their conflict distance: the two ways to
-        resolve it, (rover, its cell's flat index, from, until) to keep each out of its cell while the
-        other holds its own; None if no two do."""
+    def first_conflict(self, routes: list[TimedRoute]) -> tuple[tuple[int, list[_Keep]], ...] | None:
+        """The two rovers whose routes conflict first (hold cells closer than their conflict distance at the
+        same time), and the two ways to resolve that encounter: each kept that far from every cell the other
+        holds in it, for as long as it holds it (the one gives way to the other there); None if none conflict.
+
+        Resolving a whole encounter at once, rather than its first instant, is what keeps the search small
+        where rovers close on each other down a corridor: the first instant alone is resolved by a wait as
+        short as one cell's hold, and the next instant conflicts again."""
         occ = [_occupancy(r) for r in routes]
         best = None
         for a in range(len(routes)):
@@ -523,16 +537,16 @@ class _Fleet:
                 both = close & (a0[:, None] < b1[None, :]) & (b0[None, :] < a1[:, None])
                 if not both.any():
                     continue
-                start = np.where(both, np.maximum(a0[:, None], b0[None, :]), INF)
-                ia, ib = np.unravel_index(int(np.argmin(start)), start.shape)
-                if best is None or start[ia, ib] < best[0]:
-                    best = (float(start[ia, ib]), a, b, int(ia), int(ib))
+                first = float(np.min(np.where(both, np.maximum(a0[:, None], b0[None, :]), INF)))
+                if best is None or first < best[0]:
+                    best = (first, a, b, both)
         if best is None:
             return None
-        _, a, b, ia, ib = best
+        _, a, b, both = best
         (ca, a0, a1), (cb, b0, b1) = occ[a], occ[b]
-        return ((a, int(ca[ia, 1]) * self.w + int(ca[ia, 0]), float(b0[ib]), float(b1[ib])),
-                (b, int(cb[ib, 1]) * self.w + int(cb[ib, 0]), float(a0[ia]), float(a1[ia])))
+        ia, ib = np.nonzero(both.any(axis=1))[0], np.nonzero(both.any(axis=0))[0]
+        return ((a, [(int(cb[k, 0]), int(cb[k, 1]), b, float(b0[k]), float(b1[k])) for k in ib]),
+                (b, [(int(ca[k, 0]), int(ca[k, 1]), a, float(a0[k]), float(a1[k])) for k in ia]))
 
 
 def _occupancy(route: TimedRoute) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

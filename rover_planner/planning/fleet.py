@@ -70,8 +70,10 @@ MAX_EXPANSIONS = 200_000  # per rover: a search that runs longer counts as findi
 MAX_RESTARTS = 4  # priority escalations before conflict-based search takes over
 MAX_NODES = 2000  # conflict-based search nodes before the fleet counts as unplannable
 # A search state: x, y, heading entered in (-1: the start's), arrival time, departure from the parent, the
-# parent state (-1: none), and the seconds waited there for other rovers before that departure.
-_State = tuple[int, int, int, float, float, int, float]
+# parent state (-1: none), the seconds waited there for other rovers before that departure, and which of the
+# cell's safe intervals it arrived in.
+_State = tuple[int, int, int, float, float, int, float, int]
+_ALWAYS = [(0.0, INF)]  # the safe intervals of a cell nobody else comes near
 # A conflict-based search constraint on a rover: keep out of the conflict distance of cell (x, y), which rover j
 # holds, from one time until another.
 _Keep = tuple[int, int, int, float, float]
@@ -201,6 +203,8 @@ class _Reservations:
         """The cell's safe intervals, in order: [(from, until)], the last until inf unless it is held for ever."""
         got = self._safe.get(c)
         if got is None:
+            if not self._chunks:
+                return _ALWAYS
             if self._index is None:
                 self._build()
             keys, order, t0, t1 = self._index  # type: ignore[misc]
@@ -299,7 +303,7 @@ class _Search:
             c = y * w + x
             for j, (s, e) in enumerate(reserved.safe(c)):
                 if s - EPS <= t < e and math.isfinite(h[k, y, x]):
-                    states.append((x, y, k, t, t, parent, 0.0))
+                    states.append((x, y, k, t, t, parent, 0.0, j))
                     best[(c, k, j)] = t
                     heapq.heappush(heap, (t + h[k, y, x], len(states) - 1))
         found: list[int] = []
@@ -309,10 +313,9 @@ class _Search:
         restart = self.timing.restart
         while heap:
             f, s_id = heapq.heappop(heap)
-            x, y, k, t = states[s_id][:4]
+            x, y, k, t, _, _, _, j = states[s_id]
             c = y * w + x
             intervals = reserved.safe(c)
-            j = next(i for i, (s, e) in enumerate(intervals) if s - EPS <= t < e)
             if best.get((c, k, j), INF) < t - EPS:
                 continue  # a stale entry: an earlier arrival in this state was pushed since
             if found and f > states[found[0]][3] + slack:
@@ -345,7 +348,7 @@ class _Search:
                     key = (c2, d, j2)
                     if arrive < best.get(key, INF) - EPS:
                         best[key] = arrive
-                        states.append((nx, ny, d, arrive, dep, s_id, dep - ready))
+                        states.append((nx, ny, d, arrive, dep, s_id, dep - ready, j2))
                         heapq.heappush(heap, (arrive + h2, len(states) - 1))
         return found
 
@@ -373,7 +376,7 @@ def _route(name: str, states: list[_State], last: int, alone_s: float, expanded:
         s = states[s][5]
     chain.reverse()
     cells, arrive, leave = [], [], []
-    for x, y, _, t, dep, _, _ in chain:
+    for x, y, _, t, dep, _, _, _ in chain:
         if cells and (x, y) == tuple(cells[-1]):
             continue  # a seed of the next leg, where the last one ended
         if leave:

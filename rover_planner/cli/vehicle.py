@@ -26,11 +26,9 @@ if TYPE_CHECKING:
 
 def load_one_rover(path: str) -> Mission:
     """A mission the vehicle commands drive: one rover (a fleet mission is refused in one line)."""
-    mission = load_mission(path)
-    if mission.fleet:
-        raise InputError(mission.source, "vehicles", f"{len(mission.fleet)} rovers",
-                         "a fleet mission can be planned (rover-planner plan) but not yet driven or uploaded")
-    return mission
+    from rover_planner.operations.drive import one_rover
+
+    return one_rover(load_mission(path))
 
 
 def _route_for_upload(path: str) -> tuple[GeoPoint, list[GeoPoint], str, Mission | None]:

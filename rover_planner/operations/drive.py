@@ -15,7 +15,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.common.errors import LinkLostError, RoverPlannerError
+from rover_planner.common.errors import InputError, LinkLostError, RoverPlannerError
 from rover_planner.mavlink.lockstep import LockStep
 from rover_planner.mavlink.signing import sign_connection
 from rover_planner.mavlink.vehicle_commands import connect, request_message, wait_vehicle
@@ -43,6 +43,15 @@ class DriveOptions:
     signing_key: bytes | None = None  # sign the link (and the simulator started, with the same key)
 
 
+def one_rover(mission: Mission) -> Mission:
+    """`mission`, if it has one rover: a fleet mission (`vehicles:`) is refused (InputError, exit 2), since
+    fleets can be planned but not yet driven."""
+    if mission.fleet:
+        raise InputError(mission.source, "vehicles", f"{len(mission.fleet)} rovers",
+                         "a fleet mission can be planned (rover-planner plan) but not yet driven or uploaded")
+    return mission
+
+
 def vehicle_link(url: str, gcs_sysid: int, wait_s: float, rec: Recorder | None,
                  signing_key: bytes | None = None, lockstep: bool = False) -> tuple[Any, Any]:
     """Connect, record the link, find the vehicle, and ask it for its AUTOPILOT_VERSION (for the log; asked
@@ -68,6 +77,7 @@ def vehicle_link(url: str, gcs_sysid: int, wait_s: float, rec: Recorder | None,
 def drive(mission: Mission, mission_path: Path, settings: PlannerSettings, known: str, log: RunLog,
           options: DriveOptions = DriveOptions(), show: Callable[[str], None] | None = None) -> RunSummary:
     """Plan, upload, arm, AUTO and follow `mission` to its last goal, replanning on what the rover sees."""
+    one_rover(mission)
     sitl = None if options.connect_url else SitlProcess(mission_path, options.speedup, signing_key=options.signing_key)
     url = options.connect_url or sitl.url  # type: ignore[union-attr]
     stepped = options.lockstep if options.connect_url else options.speedup is None

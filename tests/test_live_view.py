@@ -123,6 +123,20 @@ def rover_planner(*args: str) -> subprocess.Popen[str]:
                             stderr=subprocess.PIPE, text=True)
 
 
+def watched_to_the_end(proc: subprocess.Popen[str], client: Client, timeout_s: float) -> tuple[str, str]:
+    """`proc`'s output once it has ended (within `timeout_s`) and `client` has seen its server close; the client
+    stopped, and `proc` killed if it is still running, whatever happens."""
+    try:
+        out, err = proc.communicate(timeout=timeout_s)
+        client.until(lambda items: bool(client.events("close")), 30.0, "the server closing")
+        return out, err
+    finally:
+        client.stop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate(timeout=30)
+
+
 def topic_counts(path: Path) -> collections.Counter[str]:
     return collections.Counter(ch.topic for ch, _ in LogReader(path).messages() if not is_raw(ch))
 
@@ -229,15 +243,8 @@ def test_compare_streams_every_drive_to_one_viewer(node_env: dict[str, str], tmp
     cmp = rover_planner("compare", MISSION, "--algorithms", "astar,amended", "--speedup", "2", "--json",
                         "--logs", str(tmp_path), "--live", f"127.0.0.1:{port}")
     watcher = Client(node_env, f"ws://127.0.0.1:{port}", [EVENTS_TOPIC, "/route", "/vehicle/fix"])
-    try:
-        out, err = cmp.communicate(timeout=2 * WAIT_S)
-        assert cmp.returncode == 0, err
-        watcher.until(lambda items: bool(watcher.events("close")), 30.0, "the server closing")
-    finally:
-        watcher.stop()
-        if cmp.poll() is None:
-            cmp.kill()
-            cmp.communicate(timeout=30)
+    out, err = watched_to_the_end(cmp, watcher, 2 * WAIT_S)
+    assert cmp.returncode == 0, err
     rows = json.loads(out)["rows"]
     assert [(r["algorithm"], r["goal"]) for r in rows] == [("astar", True), ("amended", True)]
     done = [json.loads(e["data"]) for e in watcher.messages(EVENTS_TOPIC)]
@@ -252,14 +259,7 @@ def test_replay_streams_a_log_to_a_foxglove_client(node_env: dict[str, str], bas
     port = free_tcp_port()
     replay = rover_planner("replay", str(baseline[1]), "--live", f"127.0.0.1:{port}", "--rate", "max")
     client = Client(node_env, f"ws://127.0.0.1:{port}")
-    try:
-        _, err = replay.communicate(timeout=WAIT_S)
-        client.until(lambda items: bool(client.events("close")), 30.0, "the server closing")
-    finally:
-        client.stop()
-        if replay.poll() is None:
-            replay.kill()
-            replay.communicate(timeout=30)
+    _, err = watched_to_the_end(replay, client, WAIT_S)
     assert replay.returncode == 0, err
     assert set(FIXED_TOPICS) <= {e["topic"] for e in client.events("advertise")}
     for topic in ("/vehicle/pose", "/map", "/route"):

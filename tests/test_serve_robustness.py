@@ -128,11 +128,10 @@ def test_a_flooding_ground_station_is_limited_and_the_others_still_served():
     assert misrouted == 0  # the vehicle's answers to the flooder (sysid 66) went to its link alone
 
 
-def test_a_rover_waiting_for_its_next_mission_has_not_stalled():
-    """Goal after goal, as serve and the soak drive it: between a mission the vehicle completed and the
-    next one started (an upload over a lossy link takes seconds), the rover holds still in AUTO. That is
-    waiting, not pushing against something unseen: no collision, and the next goal is driven. (The soak
-    counted one at most goals it reached before this was told apart.) Lock-stepped: simulated seconds."""
+@contextmanager
+def first_goal_driven() -> Iterator[tuple[mavutil.mavfile, MissionRun]]:
+    """A lock-stepped stub of paper_setup1 whose rover a MissionRun, driving goal after goal as serve and the
+    soak do, has driven to its first goal; the link and the simulator closed on leaving."""
     mission = load_mission(MISSIONS / "paper_setup1.yaml")
     sitl = SitlProcess(MISSIONS / "paper_setup1.yaml", None)
     conn = connect(sitl.url)
@@ -144,6 +143,18 @@ def test_a_rover_waiting_for_its_next_mission_has_not_stalled():
         run.prepare()
         run.go_to([(7, 0)])  # waits for the booting vehicle, arms it
         assert run.follow(60)
+        yield conn, run
+    finally:
+        conn.close()
+        sitl.stop()
+
+
+def test_a_rover_waiting_for_its_next_mission_has_not_stalled():
+    """Goal after goal, as serve and the soak drive it: between a mission the vehicle completed and the
+    next one started (an upload over a lossy link takes seconds), the rover holds still in AUTO. That is
+    waiting, not pushing against something unseen: no collision, and the next goal is driven. (The soak
+    counted one at most goals it reached before this was told apart.) Lock-stepped: simulated seconds."""
+    with first_goal_driven() as (conn, run):
         run.goals = [(0, 9)]  # the next goal is known, its mission not yet started: wait 5 s of the vehicle's time
         waited_from = run.sim_time_s
         while run.sim_time_s - waited_from < 5.0:
@@ -152,9 +163,6 @@ def test_a_rover_waiting_for_its_next_mission_has_not_stalled():
         assert run.follow(60)
         run.go_to([(0, 9)])  # where it stands: a route of no waypoints, the goal reached as it is
         assert run.follow(60)
-    finally:
-        conn.close()
-        sitl.stop()
     assert run.summary.collisions == 0 and run.summary.waypoints_reached[-1] == (0, 9)
 
 
@@ -162,22 +170,10 @@ def test_progress_reported_for_the_mission_being_replaced_is_not_the_new_routes(
     """While a new route goes up, the vehicle still runs (and reports) the old mission. Its MISSION_CURRENT
     must not be read as progress along the new route: the soak crashed on a lidar report that looked for
     obstacles ahead from the old mission's item 4 on a new route of 3. Lock-stepped: simulated seconds."""
-    mission = load_mission(MISSIONS / "paper_setup1.yaml")
-    sitl = SitlProcess(MISSIONS / "paper_setup1.yaml", None)
-    conn = connect(sitl.url)
-    try:
-        LockStep(conn)
-        vehicle = wait_vehicle(conn, 20)
-        run = MissionRun(conn, vehicle, replace(mission, goals=[]), mission.planner, mission.grid.blocked,
-                         show=lambda text: None, timeout_s=120)
-        run.prepare()
-        run.go_to([(7, 0)])
-        assert run.follow(60)
-    finally:
-        conn.close()
-        sitl.stop()
+    with first_goal_driven() as (_, run):
+        pass
     items = len(run.route.marks) - 1
-    as_vehicle = mavlink.MAVLink(None, srcSystem=vehicle.sysid, srcComponent=1)
+    as_vehicle = mavlink.MAVLink(None, srcSystem=run.vehicle.sysid, srcComponent=1)
 
     def heard(seq: int, total: int) -> None:
         msg = mavlink.MAVLink_mission_current_message(seq, total, mavlink.MISSION_STATE_ACTIVE, 1)

@@ -123,6 +123,20 @@ def rover_planner(*args: str) -> subprocess.Popen[str]:
                             stderr=subprocess.PIPE, text=True)
 
 
+def watched_to_the_end(proc: subprocess.Popen[str], client: Client, timeout_s: float) -> tuple[str, str]:
+    """`proc`'s output once it has ended (within `timeout_s`) and `client` has seen its server close; the client
+    stopped, and `proc` killed if it is still running, whatever happens."""
+    try:
+        out, err = proc.communicate(timeout=timeout_s)
+        client.until(lambda items: bool(client.events("close")), 30.0, "the server closing")
+        return out, err
+    finally:
+        client.stop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate(timeout=30)
+
+
 def topic_counts(path: Path) -> collections.Counter[str]:
     return collections.Counter(ch.topic for ch, _ in LogReader(path).messages() if not is_raw(ch))
 
@@ -221,18 +235,74 @@ def test_a_stalled_then_killed_client_changes_neither_the_run_nor_its_log(
     assert topic_counts(log) == topic_counts(base_log)  # lock-step: the same drive, message for message
 
 
+def test_compare_streams_every_drive_to_one_viewer(node_env: dict[str, str], tmp_path: Path) -> None:
+    """`compare --live`: one server for the whole comparison, each drive streamed to it in turn; what the
+    viewer was shown, the drives' logs hold."""
+    port = free_tcp_port()
+    # Free-running at 2x real time: the first drive lasts long enough for the client to be subscribed.
+    cmp = rover_planner("compare", MISSION, "--algorithms", "astar,amended", "--speedup", "2", "--json",
+                        "--logs", str(tmp_path), "--live", f"127.0.0.1:{port}")
+    watcher = Client(node_env, f"ws://127.0.0.1:{port}", [EVENTS_TOPIC, "/route", "/vehicle/fix"])
+    out, err = watched_to_the_end(cmp, watcher, 2 * WAIT_S)
+    assert cmp.returncode == 0, err
+    rows = json.loads(out)["rows"]
+    assert [(r["algorithm"], r["goal"]) for r in rows] == [("astar", True), ("amended", True)]
+    done = [json.loads(e["data"]) for e in watcher.messages(EVENTS_TOPIC)]
+    assert [e["kind"] for e in done if e["kind"] == "done"] == ["done", "done"]  # both drives, to the end
+    check_schemas(watcher)
+    recorded = {(ch.topic, m.data.decode()) for log in tmp_path.glob("*.mcap") for ch, m in LogReader(log).messages()}
+    assert len(list(tmp_path.glob("*.mcap"))) == 2
+    assert {(e["topic"], e["data"]) for e in watcher.events("message")} <= recorded
+
+
+def test_serve_streams_a_go_tos_route_to_a_foxglove_client(node_env: dict[str, str], tmp_path: Path) -> None:
+    """`serve --live`: a ground station's go-to is planned and uploaded, and the viewer sees the
+    route it was given and the rover driving it; what it was shown, serve's log holds."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+    from sitl_harness import WALL_MISSION, command, serving, wait_for
+
+    from rover_planner.mission.geo import enu_to_geo
+    from rover_planner.mission.schema import parse_mission
+    from sitl_stub.link import Link
+    from sitl_stub.sim import Simulator
+
+    mission_file = tmp_path / "wall.yaml"
+    mission_file.write_text(WALL_MISSION)
+    mission = parse_mission(WALL_MISSION, str(mission_file))
+    link = Link("udpin:127.0.0.1:0")
+    sim = Simulator(mission, link, speedup=10.0)
+    thread = threading.Thread(target=sim.run, daemon=True)
+    thread.start()
+    port, log = free_tcp_port(), tmp_path / "serve.mcap"
+    watcher = None
+    try:
+        with serving(mission_file, link.address[1], "--log", str(log), "--live", f"127.0.0.1:{port}") as (_, gcs):
+            watcher = Client(node_env, f"ws://127.0.0.1:{port}", [EVENTS_TOPIC, "/route", "/vehicle/fix"])
+            watcher.until(lambda items: len(watcher.events("subscribe")) == 3, 60.0, "the three subscriptions")
+            assert command(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mavlink.MAV_RESULT_ACCEPTED
+            target = enu_to_geo(mission.origin, 10.25, 8.25)
+            gcs.mav.command_int_send(1, 1, mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0,
+                                     float("nan"), round(target.lat * 1e7), round(target.lon * 1e7), 0.0)
+            wait_for(gcs, "COMMAND_ACK", timeout=30, condition=lambda m: m.command == mavlink.MAV_CMD_DO_REPOSITION)
+            watcher.until(watcher.has("/route"), 60.0, "the go-to's route")
+            watcher.until(watcher.has("/vehicle/fix"), 60.0, "the rover's position")
+        watcher.until(lambda items: bool(watcher.events("close")), 30.0, "the server closing")
+    finally:
+        if watcher is not None:
+            watcher.stop()
+        sim.stop()
+        thread.join(timeout=10)
+        link.close()
+    check_schemas(watcher)
+    recorded = {(ch.topic, m.data.decode()) for ch, m in LogReader(log).messages()}
+    assert {(e["topic"], e["data"]) for e in watcher.events("message")} <= recorded
+
+
 def test_replay_streams_a_log_to_a_foxglove_client(node_env: dict[str, str], baseline: tuple[int, Path]) -> None:
     port = free_tcp_port()
     replay = rover_planner("replay", str(baseline[1]), "--live", f"127.0.0.1:{port}", "--rate", "max")
     client = Client(node_env, f"ws://127.0.0.1:{port}")
-    try:
-        _, err = replay.communicate(timeout=WAIT_S)
-        client.until(lambda items: bool(client.events("close")), 30.0, "the server closing")
-    finally:
-        client.stop()
-        if replay.poll() is None:
-            replay.kill()
-            replay.communicate(timeout=30)
+    _, err = watched_to_the_end(replay, client, WAIT_S)
     assert replay.returncode == 0, err
     assert set(FIXED_TOPICS) <= {e["topic"] for e in client.events("advertise")}
     for topic in ("/vehicle/pose", "/map", "/route"):

@@ -36,8 +36,22 @@ Cell = tuple[int, int]
 
 
 @dataclass(frozen=True)
+class FleetVehicle:
+    """One rover of a fleet mission (`vehicles:`): its name, MAVLink system id, start pose, goals and settings."""
+
+    name: str
+    sysid: int
+    start: Cell
+    start_heading: float | None
+    goals: list[Cell]
+    vehicle: VehicleSettings
+
+
+@dataclass(frozen=True)
 class Mission:
-    """A loaded, validated mission. `grid` is what the planner knows, `world` the ground truth."""
+    """A loaded, validated mission. `grid` is what the planner knows, `world` the ground truth. A fleet
+    mission (`vehicles:`) lists its rovers in `fleet`; `start`, `start_heading`, `goals` and `vehicle` are then
+    the first rover's."""
 
     source: str
     name: str
@@ -50,11 +64,12 @@ class Mission:
     planner: PlannerSettings = field(default_factory=PlannerSettings)
     vehicle: VehicleSettings = field(default_factory=VehicleSettings)
     files: list[Path] = field(default_factory=list)
+    fleet: list[FleetVehicle] = field(default_factory=list)
 
 
-class FieldReader:
+class _Reader:
     """Typed access to a YAML mapping that names the file and dotted field in every error (`error`: the
-    class raised; sweep specs read with it too)."""
+    class raised; sweep specs read with it too, as `FieldReader`)."""
 
     error: type[InputError] = MissionError
 
@@ -112,8 +127,11 @@ class FieldReader:
             raise self.fail(key, f"must be one of {', '.join(choices)}")
         return value
 
-    def sub(self, key: str, allowed: set[str]) -> FieldReader:
-        return FieldReader(self.source, self.data.get(key, {}), self.at(key), allowed)
+    def sub(self, key: str, allowed: set[str]) -> _Reader:
+        return _Reader(self.source, self.data.get(key, {}), self.at(key), allowed)
+
+
+FieldReader = _Reader
 
 
 def _show(value: Any) -> str:
@@ -123,7 +141,7 @@ def _show(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _points(r: FieldReader, key: str, value: Any, count: int | None) -> list[tuple[float, float]]:
+def _points(r: _Reader, key: str, value: Any, count: int | None) -> list[tuple[float, float]]:
     ok = isinstance(value, list) and (count is None or len(value) == count) and all(
         isinstance(p, list) and len(p) == 2
         and all(isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v) for v in p)
@@ -136,7 +154,7 @@ def _points(r: FieldReader, key: str, value: Any, count: int | None) -> list[tup
     return [(float(x), float(y)) for x, y in value]
 
 
-def _obstacle_mask(r: FieldReader, items: Any, shape: tuple[int, int], where: str) -> np.ndarray:
+def _obstacle_mask(r: _Reader, items: Any, shape: tuple[int, int], where: str) -> np.ndarray:
     if not isinstance(items, list):
         raise MissionError(r.source, where, _show(items), "must be a list of shapes")
     mask = np.zeros(shape, dtype=bool)
@@ -157,7 +175,7 @@ def _obstacle_mask(r: FieldReader, items: Any, shape: tuple[int, int], where: st
                 raise MissionError(r.source, key, _show(value), "a polygon needs at least 3 points")
             mask |= polygon_mask(shape, pts)
         elif kind == "circle":
-            c = FieldReader(r.source, value, key, {"center", "radius"})
+            c = _Reader(r.source, value, key, {"center", "radius"})
             if "center" not in c.data:
                 raise c.fail("center", "is required: [x, y] in cells")
             centre = _points(r, f"{key}.center", [c.data["center"]], 1)[0]
@@ -170,7 +188,7 @@ def _obstacle_mask(r: FieldReader, items: Any, shape: tuple[int, int], where: st
 _MAP_FIELDS = {"size", "ascii", "file", "resolution", "unknown", "obstacles"}
 
 
-def _load_map(r: FieldReader, base: Path, resolution_hint: float | None) -> tuple[np.ndarray, float, list[Path]]:
+def _load_map(r: _Reader, base: Path, resolution_hint: float | None) -> tuple[np.ndarray, float, list[Path]]:
     """The occupancy of a `map` (or `world`) section and its resolution."""
     sources = [k for k in ("size", "ascii", "file") if r.has(k)]
     if len(sources) != 1:
@@ -214,7 +232,7 @@ def _load_map(r: FieldReader, base: Path, resolution_hint: float | None) -> tupl
     return blocked, resolution, files
 
 
-def _cell(r: FieldReader, key: str, value: Any, grid: GridMap) -> Cell:
+def _cell(r: _Reader, key: str, value: Any, grid: GridMap) -> Cell:
     if not (isinstance(value, list) and len(value) == 2 and all(isinstance(v, int) and not isinstance(v, bool)
                                                                  for v in value)):
         raise MissionError(r.source, key, _show(value), "must be a cell [x, y] of whole numbers")
@@ -227,7 +245,68 @@ def _cell(r: FieldReader, key: str, value: Any, grid: GridMap) -> Cell:
 
 
 _TOP_FIELDS = {"name", "description", "origin", "map", "world", "start", "start_heading", "goal", "goals",
-               "planner", "vehicle"}
+               "planner", "vehicle", "vehicles"}
+_VEHICLE_FIELDS = {"radius_m", "speed_m_s", "accel_m_s2", "pivot_rate_deg_s", "pivot_angle_deg", "pivot_delay_s",
+                   "wp_radius_m", "tracking_m", "overshoot_m", "steering", "turn_radius_m"}
+_FLEET_FIELDS = {"name", "sysid", "start", "start_heading", "goal", "goals", "vehicle"}
+
+
+def _vehicle(v: _Reader, base: VehicleSettings) -> VehicleSettings:
+    """A `vehicle:` section over `base` (the defaults, or a fleet's shared settings)."""
+    overshoot = v.data.get("overshoot_m", "auto" if base.overshoot_m is None else base.overshoot_m)
+    return VehicleSettings(
+        radius_m=v.number("radius_m", base.radius_m, lo=0.0),
+        speed_m_s=v.number("speed_m_s", base.speed_m_s, positive=True),
+        accel_m_s2=v.number("accel_m_s2", base.accel_m_s2, positive=True),
+        pivot_rate_deg_s=v.number("pivot_rate_deg_s", base.pivot_rate_deg_s, positive=True),
+        pivot_angle_deg=v.number("pivot_angle_deg", base.pivot_angle_deg, lo=0.0, hi=180.0),
+        pivot_delay_s=v.number("pivot_delay_s", base.pivot_delay_s, lo=0.0),
+        wp_radius_m=v.number("wp_radius_m", positive=True) if v.has("wp_radius_m") else base.wp_radius_m,
+        tracking_m=v.number("tracking_m", base.tracking_m, lo=0.0),
+        overshoot_m=None if overshoot == "auto" else v.number("overshoot_m", overshoot, lo=0.0),
+        steering=v.text("steering", base.steering, choices=STEERINGS),
+        turn_radius_m=v.number("turn_radius_m", base.turn_radius_m, positive=True),
+    )
+
+
+def _pose_and_goals(r: _Reader, grid: GridMap) -> tuple[Cell, float | None, list[Cell]]:
+    """`start`, `start_heading` and `goal` or `goals` of a mission (or of one of its `vehicles`)."""
+    if not r.has("start"):
+        raise r.fail("start", "is required: the rover's cell [x, y]")
+    start = _cell(r, r.at("start"), r.data["start"], grid)
+    heading = r.number("start_heading") % 360.0 if r.has("start_heading") else None
+    if r.has("goal") == r.has("goals"):
+        raise MissionError(r.source, r.at("goal"), "", "give exactly one of goal: [x, y] or goals: [[x, y], ...]")
+    raw_goals = [r.data["goal"]] if r.has("goal") else r.data["goals"]
+    if not isinstance(raw_goals, list) or not raw_goals:
+        raise r.fail("goals", "must be a non-empty list of cells")
+    goals = [_cell(r, r.at("goal") if r.has("goal") else r.at(f"goals[{i}]"), g, grid)
+             for i, g in enumerate(raw_goals)]
+    return start, heading, goals
+
+
+def _fleet(r: _Reader, grid: GridMap, base: VehicleSettings) -> list[FleetVehicle]:
+    """The `vehicles:` list: each rover's name (default rover1, rover2, ..), sysid (default 1, 2, ..), start pose,
+    goals and `vehicle:` settings over the mission's; two rovers may not share a name, a sysid or a start."""
+    items = r.data["vehicles"]
+    if not isinstance(items, list) or not items:
+        raise r.fail("vehicles", "must be a non-empty list of rovers")
+    fleet: list[FleetVehicle] = []
+    for i, item in enumerate(items):
+        v = _Reader(r.source, item, f"vehicles[{i}]", _FLEET_FIELDS)
+        start, heading, goals = _pose_and_goals(v, grid)
+        rover = FleetVehicle(v.text("name", f"rover{i + 1}"), v.integer("sysid", i + 1), start, heading, goals,
+                             _vehicle(v.sub("vehicle", _VEHICLE_FIELDS), base))
+        if not 1 <= rover.sysid <= 255:
+            raise v.fail("sysid", "must be between 1 and 255")
+        for j, other in enumerate(fleet):
+            for key, mine, theirs in (("name", rover.name, other.name), ("sysid", rover.sysid, other.sysid),
+                                      ("start", rover.start, other.start)):
+                if mine == theirs:
+                    raise MissionError(r.source, v.at(key), _show(list(mine) if key == "start" else mine),
+                                       f"the same as vehicles[{j}] ({other.name})'s")
+        fleet.append(rover)
+    return fleet
 
 
 def parse_mission(text: str, source: str, base: Path | None = None) -> Mission:
@@ -242,7 +321,7 @@ def parse_mission(text: str, source: str, base: Path | None = None) -> Mission:
         raise MissionError(source, where, "", f"not valid YAML: {detail}") from None
     if data is None:
         raise MissionError(source, None, "", "the file is empty; a mission needs origin, map, start and goal")
-    r = FieldReader(source, data, "", _TOP_FIELDS)
+    r = _Reader(source, data, "", _TOP_FIELDS)
 
     o = r.sub("origin", {"lat", "lon", "alt"})
     if not r.has("origin"):
@@ -272,19 +351,13 @@ def parse_mission(text: str, source: str, base: Path | None = None) -> Mission:
             true_blocked = blocked | _obstacle_mask(w, w.data.get("obstacles", []), blocked.shape, w.at("obstacles"))
         world = GridMap(true_blocked, resolution)
 
-    if not r.has("start"):
-        raise r.fail("start", "is required: the rover's cell [x, y]")
-    start = _cell(r, "start", r.data["start"], grid)
-    heading = r.number("start_heading") if r.has("start_heading") else None
-    if heading is not None:
-        heading %= 360.0
-    if r.has("goal") == r.has("goals"):
-        raise MissionError(source, "goal", "", "give exactly one of goal: [x, y] or goals: [[x, y], ...]")
-    raw_goals = [r.data["goal"]] if r.has("goal") else r.data["goals"]
-    if not isinstance(raw_goals, list) or not raw_goals:
-        raise r.fail("goals", "must be a non-empty list of cells")
-    key = "goal" if r.has("goal") else "goals"
-    goals = [_cell(r, key if r.has("goal") else f"goals[{i}]", g, grid) for i, g in enumerate(raw_goals)]
+    fleet: list[FleetVehicle] = []
+    if r.has("vehicles"):
+        for key in ("start", "start_heading", "goal", "goals"):
+            if r.has(key):
+                raise r.fail(key, "a fleet mission gives each rover its own, under vehicles:")
+    else:
+        start, heading, goals = _pose_and_goals(r, grid)
 
     p = r.sub("planner", {"algorithm", "connectivity", "cost", "turn_cost_m", "heuristic", "margin_cost",
                           "max_planning_time_s", "max_expansions"})
@@ -305,25 +378,14 @@ def parse_mission(text: str, source: str, base: Path | None = None) -> Mission:
     )
     if planner.heuristic == "manhattan" and planner.connectivity == 8:
         raise p.fail("heuristic", "over-estimates on 8-connected grids; use octile or auto")
-    v = r.sub("vehicle", {"radius_m", "speed_m_s", "accel_m_s2", "pivot_rate_deg_s", "pivot_angle_deg",
-                          "pivot_delay_s", "wp_radius_m", "tracking_m", "overshoot_m", "steering", "turn_radius_m"})
-    vehicle = VehicleSettings(
-        radius_m=v.number("radius_m", 0.0, lo=0.0),
-        speed_m_s=v.number("speed_m_s", 2.0, positive=True),
-        accel_m_s2=v.number("accel_m_s2", 1.0, positive=True),
-        pivot_rate_deg_s=v.number("pivot_rate_deg_s", 60.0, positive=True),
-        pivot_angle_deg=v.number("pivot_angle_deg", 60.0, lo=0.0, hi=180.0),
-        pivot_delay_s=v.number("pivot_delay_s", 0.0, lo=0.0),
-        wp_radius_m=v.number("wp_radius_m", positive=True) if v.has("wp_radius_m") else None,
-        tracking_m=v.number("tracking_m", 0.3, lo=0.0),
-        overshoot_m=None if v.data.get("overshoot_m") == "auto" else v.number("overshoot_m", 0.0, lo=0.0),
-        steering=v.text("steering", "skid", choices=STEERINGS),
-        turn_radius_m=v.number("turn_radius_m", 0.9, positive=True),
-    )
+    vehicle = _vehicle(r.sub("vehicle", _VEHICLE_FIELDS), VehicleSettings())
+    if r.has("vehicles"):
+        fleet = _fleet(r, grid, vehicle)
+        start, heading, goals, vehicle = fleet[0].start, fleet[0].start_heading, fleet[0].goals, fleet[0].vehicle
     name = r.text("name", Path(source).stem)
     if r.has("description"):
         r.text("description")
-    return Mission(source, name, origin, grid, world, start, heading, goals, planner, vehicle, files)
+    return Mission(source, name, origin, grid, world, start, heading, goals, planner, vehicle, files, fleet)
 
 
 def load_mission(path: str | Path) -> Mission:

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.common.errors import LinkError, LinkLostError, MissionTransferError, RoverPlannerError
+from rover_planner.common.errors import LinkError, LinkLostError, MissionTransferError, RoverPlannerError, VehicleError
 from rover_planner.mavlink.lockstep import link_clock, recv
 from rover_planner.mavlink.mission_protocol import TIMEOUT_S, MissionClient, mission_items
 from rover_planner.mavlink.param_client import read_params
@@ -218,6 +218,7 @@ class MissionRun:
         if drive.faults:
             self._notice("route_not_clear", f"{kind} from {start}: {drive.warning()}", **drive.figures())
         self.route = _Route(cells, marks)
+        self.current = 1  # the old mission's progress, reported while this one goes up, is not this route's
         self.log.route(cells, cells[marks])
         points = cells_to_geo(self.mission.origin, cells[marks[1:]], self.res)
         items = mission_items(home_point(self.mission), [GeoPoint(p.lat, p.lon, 0.0) for p in points],
@@ -284,14 +285,16 @@ class MissionRun:
         self.show(self._status() + "\n")
         return self.summary
 
-    def follow(self, timeout_s: float) -> bool:
-        """Follow the rover, replanning as it goes, until the last goal (True) or `timeout_s` wall seconds
-        (False); beats the GCS heartbeat and watches the vehicle's."""
+    def follow(self, timeout_s: float, vehicle_s: float | None = None) -> bool:
+        """Follow the rover, replanning as it goes, until the last goal (True) or `timeout_s` wall seconds or
+        `vehicle_s` of the vehicle's own time (False); beats the GCS heartbeat and watches the vehicle's.
+        (A simulated drive's limit is `vehicle_s`: it expires at the same simulated instant on any machine.)"""
         wall0 = time.monotonic()
+        sim0 = self.sim_time_s
         last_show = last_alive = 0.0
         while not self.done:
             now = time.monotonic()
-            if now - wall0 > timeout_s:
+            if now - wall0 > timeout_s or (vehicle_s is not None and self.sim_time_s - sim0 > vehicle_s):
                 return False
             if now - last_alive > ALIVE_EVERY_S:
                 last_alive = now
@@ -334,7 +337,8 @@ class MissionRun:
         elif kind == "OBSTACLE_DISTANCE" and self.pose_heard:  # placed only from a pose heard
             self._obstacles(msg)
         elif kind == "MISSION_CURRENT":
-            self.current = msg.seq
+            if self._ours(msg):
+                self.current = msg.seq
             self._passed(msg)
         elif kind == "MISSION_ITEM_REACHED":
             self._reached(msg.seq)
@@ -443,9 +447,16 @@ class MissionRun:
 
     def ask_telemetry(self) -> None:
         """Position and attitude as often as the lidar, so that each report is placed from a pose
-        of (nearly) the same instant, and extrapolated over the rest by speed and turn rate."""
+        of (nearly) the same instant, and extrapolated over the rest by speed and turn rate; no
+        DISTANCE_SENSOR."""
         for msg_id in (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_ATTITUDE):
             command(self.conn, self.vehicle, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 100_000)
+        # The lidar's forward sector again, at its rate, as DISTANCE_SENSOR: the planner reads the whole scan
+        # (OBSTACLE_DISTANCE), so that stream is only load, on a radio and in a simulated drive (a seventh of
+        # its frames). Interval -1 stops it, on this link only (ArduPilot keeps intervals per channel).
+        with contextlib.suppress(VehicleError):  # a vehicle that will not stop it sends it on: only load
+            command(self.conn, self.vehicle, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                    mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR, -1)
 
     def prepare(self) -> None:
         """Before the first plan: telemetry at the lidar's rate, and the vehicle's own waypoint parameters."""
@@ -684,7 +695,8 @@ class MissionRun:
         does not count) to its first cell blocked after inflation; inf if none."""
         if self.route is None:
             return math.inf
-        first = self.route.marks[max(self.current - 1, 0)] if self.current >= 1 else 0
+        leg = min(max(self.current - 1, 0), max(len(self.route.marks) - 2, 0))  # past the end: the last leg
+        first = self.route.marks[leg]
         rest = self.route.cells[first:]
         hit = np.flatnonzero(self.inflated[rest[1:, 1], rest[1:, 0]])
         if len(hit) == 0:
@@ -726,11 +738,17 @@ class MissionRun:
             self.summary.waypoints_reached.append(self.goals.pop(0))
         return self.done
 
+    def _ours(self, msg: Any) -> bool:
+        """Whether a MISSION_CURRENT is this route's progress: its item count is the route's (or the vehicle
+        does not say; MAVLink 1's MISSION_CURRENT has no count)."""
+        total = getattr(msg, "total", 0)
+        return self.route is not None and total in (0, len(self.route.marks) - 1)
+
     def _passed(self, msg: Any) -> None:
         """A lost MISSION_ITEM_REACHED must not lose a goal: the vehicle's MISSION_CURRENT past a goal's
         item (or its mission complete), with the rover within WP_RADIUS of it, counts as reaching it."""
         if self.route is None or not self.goals or getattr(msg, "total", 0) != len(self.route.marks) - 1:
-            return  # another mission's progress (or a vehicle that does not say)
+            return  # another mission's progress (or a vehicle that does not say how many items it holds)
         complete = getattr(msg, "mission_state", 0) == mavlink.MISSION_STATE_COMPLETE
         self.complete = complete
         last = len(self.route.marks) - 1 if complete else min(msg.seq - 1, len(self.route.marks) - 1)

@@ -79,6 +79,9 @@ class PoolExecutor:
                     future.cancel()
 
 
+STALL_MARGIN_S = 300.0
+
+
 class RayExecutor:
     """Ray tasks, one case each (one CPU each), on the cluster at `address` (`auto`: the running one;
     None: a Ray instance started here, `ray_init` its `ray.init` arguments)."""
@@ -109,9 +112,16 @@ class RayExecutor:
         ray = self._ray()
         task = ray.remote(num_cpus=1, max_retries=0)(_ray_case)
         pending = {task.remote(case, keep_logs): case for case in cases}
+        # A case bounds its own waits (its drive's timeout_s, the simulator's start); a cluster that stops
+        # answering does not: past this with nothing finished, what is left is recorded as failed.
+        stall_s = max(c.timeout_s for c in cases) + STALL_MARGIN_S
         try:
             while pending:
-                done, _ = ray.wait(list(pending), num_returns=1)
+                done, _ = ray.wait(list(pending), num_returns=1, timeout=stall_s)
+                if not done:
+                    for case in pending.values():
+                        yield CaseResult(failed_row(case, f"no result from Ray within {stall_s:.0f} s"))
+                    return
                 for ref in done:
                     case = pending.pop(ref)
                     try:

@@ -211,6 +211,13 @@ def event_kinds(log: Path) -> list[str]:
     return [json.loads(m.data)["kind"] for ch, m in LogReader(log).messages() if ch.topic == "/planner/events"]
 
 
+def send_goto(gcs: Any, mission: Mission, east: float, north: float) -> None:
+    """A ground station's go-to (DO_REPOSITION) to `east`, `north` metres from the mission's origin."""
+    target = enu_to_geo(mission.origin, east, north)
+    gcs.mav.command_int_send(1, 1, mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0,
+                             float("nan"), round(target.lat * 1e7), round(target.lon * 1e7), 0.0)
+
+
 @contextmanager
 def serving(mission_file: Path, vehicle_port: int, *log: str, gcs_sysid: int = 255) -> Iterator[tuple[Any, Any]]:
     """`rover-planner serve` between the stub on `vehicle_port` and a pymavlink GCS (sysid `gcs_sysid`), once

@@ -259,30 +259,20 @@ def test_serve_streams_a_go_tos_route_to_a_foxglove_client(node_env: dict[str, s
     """`serve --live`: a ground station's go-to is planned and uploaded, and the viewer sees the
     route it was given and the rover driving it; what it was shown, serve's log holds."""
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
-    from sitl_harness import WALL_MISSION, command, serving, wait_for
-
-    from rover_planner.mission.geo import enu_to_geo
-    from rover_planner.mission.schema import parse_mission
-    from sitl_stub.link import Link
-    from sitl_stub.sim import Simulator
+    from sitl_harness import WALL_MISSION, command, send_goto, serving, simulator_thread, wait_for, wall_mission
 
     mission_file = tmp_path / "wall.yaml"
     mission_file.write_text(WALL_MISSION)
-    mission = parse_mission(WALL_MISSION, str(mission_file))
-    link = Link("udpin:127.0.0.1:0")
-    sim = Simulator(mission, link, speedup=10.0)
-    thread = threading.Thread(target=sim.run, daemon=True)
-    thread.start()
+    mission = wall_mission()
     port, log = free_tcp_port(), tmp_path / "serve.mcap"
     watcher = None
     try:
-        with serving(mission_file, link.address[1], "--log", str(log), "--live", f"127.0.0.1:{port}") as (_, gcs):
+        with simulator_thread(mission, speedup=10.0) as sim, serving(
+                mission_file, sim.link.address[1], "--log", str(log), "--live", f"127.0.0.1:{port}") as (_, gcs):
             watcher = Client(node_env, f"ws://127.0.0.1:{port}", [EVENTS_TOPIC, "/route", "/vehicle/fix"])
             watcher.until(lambda items: len(watcher.events("subscribe")) == 3, 60.0, "the three subscriptions")
             assert command(gcs, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mavlink.MAV_RESULT_ACCEPTED
-            target = enu_to_geo(mission.origin, 10.25, 8.25)
-            gcs.mav.command_int_send(1, 1, mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0,
-                                     float("nan"), round(target.lat * 1e7), round(target.lon * 1e7), 0.0)
+            send_goto(gcs, mission, 10.25, 8.25)
             wait_for(gcs, "COMMAND_ACK", timeout=30, condition=lambda m: m.command == mavlink.MAV_CMD_DO_REPOSITION)
             watcher.until(watcher.has("/route"), 60.0, "the go-to's route")
             watcher.until(watcher.has("/vehicle/fix"), 60.0, "the rover's position")
@@ -290,9 +280,6 @@ def test_serve_streams_a_go_tos_route_to_a_foxglove_client(node_env: dict[str, s
     finally:
         if watcher is not None:
             watcher.stop()
-        sim.stop()
-        thread.join(timeout=10)
-        link.close()
     check_schemas(watcher)
     recorded = {(ch.topic, m.data.decode()) for ch, m in LogReader(log).messages()}
     assert {(e["topic"], e["data"]) for e in watcher.events("message")} <= recorded

@@ -12,12 +12,11 @@ from dataclasses import replace
 from conftest import MISSIONS
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from sitl_harness import FLOODER, command, in_thread, simulator_thread, wall_mission
+from sitl_harness import FLOODER, command, in_thread, send_goto, simulator_thread, wall_mission
 
 from rover_planner.mavlink.lockstep import LockStep
 from rover_planner.mavlink.rate_limit import RateLimit
 from rover_planner.mavlink.vehicle_commands import connect, wait_vehicle
-from rover_planner.mission.geo import enu_to_geo
 from rover_planner.mission.schema import Mission, load_mission
 from rover_planner.operations.mission_runner import MissionRun
 from rover_planner.operations.service import PlannerService
@@ -47,12 +46,6 @@ def ground_station(port: int, sysid: int) -> mavutil.mavfile:
         gcs.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         assert time.monotonic() < deadline, "no vehicle heartbeat through serve"
     return gcs
-
-
-def send_goto(gcs: mavutil.mavfile, mission: Mission, east: float, north: float) -> None:
-    target = enu_to_geo(mission.origin, east, north)
-    gcs.mav.command_int_send(1, 1, mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0,
-                             float("nan"), round(target.lat * 1e7), round(target.lon * 1e7), 0.0)
 
 
 def test_gcs_heartbeats_reach_the_vehicle_while_a_goto_uploads():

@@ -3,18 +3,11 @@ each timed by its own motion model.
 
 Prioritized planning (Erdmann and Lozano-Perez 1987; Silver 2005): the rovers are planned one
 after another, each around the ones planned before it, whose motion is kept in a reservation
-table. Each rover's search is Safe Interval Path Planning (SIPP, Phillips and Likhachev 2011)
-over (cell, heading, safe interval): a cell's safe intervals are the stretches of time no
-planned rover comes near it, so waiting is a search decision without a state per time step,
-and the earliest arrival in each (cell, heading, interval) dominates the later ones (a rover
-can always wait). The cost is the rover's travel time under the single rover's model
-(turn_cost.py): a cell at cruise speed takes `step * resolution / speed_m_s` seconds, a heading
-change `PivotModel.lost_s` (a pivot: stop, turn, go again; a gentler corner next to nothing),
-the first turn off the start heading `PivotModel.start_s`, and a wait, its length plus the stop
-and restart (`speed / accel`) unless the rover stops there to pivot anyway. The heuristic is
-the exact distance to the goal over cells (search_core's distance field) at cruise speed, so
-each rover's route is the fastest around the ones before it; alone, a rover gets exactly what
-the single-rover travel-time search gives (tests/test_fleet.py checks both against a Dijkstra).
+table. Each rover's search is the compiled Safe Interval Path Planning of sipp.py over (cell,
+heading, safe interval), priced by the single rover's travel-time model (turn_cost.py: cells at
+cruise speed, pivots, the start heading; a wait its length plus the stop and restart), so each
+route is the fastest around the ones before it, and a rover alone gets exactly what the
+single-rover travel-time search gives (tests/test_fleet.py checks both against a Dijkstra).
 
 Conflicts: two rovers conflict when their centres come within `radius_a + radius_b + gap_m`.
 A rover holds its cell from the moment it starts moving into it until it has arrived in the
@@ -57,11 +50,10 @@ import numpy as np
 
 from rover_planner.common.errors import NoRouteError
 from rover_planner.planning.grid import GridMap
-from rover_planner.planning.moves import Neighbourhood, angle_between, neighbourhood
-from rover_planner.planning.planner import pivot_model, planning_grid
-from rover_planner.planning.search_core import SearchWorkspace
+from rover_planner.planning.moves import Neighbourhood, neighbourhood
+from rover_planner.planning.planner import planning_grid
 from rover_planner.planning.settings import VehicleSettings
-from rover_planner.planning.turn_cost import TurnCosts
+from rover_planner.planning.sipp import Reservations, SafeIntervalSearch
 
 INF = math.inf
 EPS = 1e-9
@@ -69,11 +61,6 @@ START_HOLD_S = 5.0  # how long a rover not yet planned is taken to hold its star
 MAX_EXPANSIONS = 200_000  # per rover: a search that runs longer counts as finding no route
 MAX_RESTARTS = 4  # priority escalations before conflict-based search takes over
 MAX_NODES = 2000  # conflict-based search nodes before the fleet counts as unplannable
-# A search state: x, y, heading entered in (-1: the start's), arrival time, departure from the parent, the
-# parent state (-1: none), the seconds waited there for other rovers before that departure, and which of the
-# cell's safe intervals it arrived in.
-_State = tuple[int, int, int, float, float, int, float, int]
-_ALWAYS = [(0.0, INF)]  # the safe intervals of a cell nobody else comes near
 # A conflict-based search constraint on a rover: keep out of the conflict distance of cell (x, y), which rover j
 # holds, from one time until another.
 _Keep = tuple[int, int, int, float, float]
@@ -165,227 +152,12 @@ class FleetPlan:
     resolution: float
 
 
-@dataclass(frozen=True)
-class _Timing:
-    """A rover's seconds per move, per heading change, off the start heading and to stop and go again."""
-
-    move: np.ndarray  # float[K]
-    turn: np.ndarray  # float[K, K]: entered in heading k, leaving in heading d
-    pivot: np.ndarray  # bool[K, K]: that change is a pivot (it stops anyway)
-    first: np.ndarray  # float[K]: leaving the start in heading d
-    restart: float
-
-    @classmethod
-    def of(cls, vehicle: VehicleSettings, moves: Neighbourhood, resolution: float,
-           start_heading: float | None) -> _Timing:
-        model = pivot_model(vehicle)
-        first = (np.zeros(moves.connectivity) if start_heading is None else
-                 np.asarray(model.start_s(angle_between(start_heading, moves.compass)), dtype=float))
-        return cls(moves.step * resolution / vehicle.speed_m_s, np.asarray(model.lost_s(moves.turn_deg), dtype=float),
-                   np.asarray(model.pivots(moves.turn_deg)), first, vehicle.speed_m_s / vehicle.accel_m_s2)
-
-
-class _Reservations:
-    """Per cell (flat index), the time intervals planned rovers make it unsafe, and its safe ones: added in
-    bulk, indexed by cell (sorted once) when first asked."""
-
-    def __init__(self) -> None:
-        self._chunks: list[tuple[np.ndarray, float, float]] = []
-        self._index: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._safe: dict[int, list[tuple[float, float]]] = {}
-
-    def add(self, cells: np.ndarray, t0: float, t1: float) -> None:
-        self._chunks.append((np.asarray(cells, dtype=np.int64), t0, t1))
-        self._index = None
-        self._safe.clear()
-
-    def safe(self, c: int) -> list[tuple[float, float]]:
-        """The cell's safe intervals, in order: [(from, until)], the last until inf unless it is held for ever."""
-        got = self._safe.get(c)
-        if got is None:
-            if not self._chunks:
-                return _ALWAYS
-            if self._index is None:
-                self._build()
-            keys, order, t0, t1 = self._index  # type: ignore[misc]
-            lo, hi = np.searchsorted(keys, [c, c + 1])
-            got, t = [], 0.0
-            for b0, b1 in sorted(zip(t0[order[lo:hi]].tolist(), t1[order[lo:hi]].tolist(), strict=True)):
-                if b0 > t + EPS:
-                    got.append((t, b0))
-                t = max(t, b1)
-            if t < INF:
-                got.append((t, INF))
-            self._safe[c] = got
-        return got
-
-    def _build(self) -> None:
-        if not self._chunks:
-            empty = np.zeros(0)
-            self._index = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), empty, empty)
-            return
-        cells = np.concatenate([c for c, _, _ in self._chunks])
-        t0 = np.concatenate([np.full(len(c), a) for c, a, _ in self._chunks])
-        t1 = np.concatenate([np.full(len(c), b) for c, _, b in self._chunks])
-        order = np.argsort(cells, kind="stable")
-        self._index = (cells[order], order, t0, t1)
-
-
 def _disk(distance_cells: float) -> np.ndarray:
     """Offsets (dx, dy) of the cells whose centres lie within `distance_cells` of a cell's centre."""
     r = math.ceil(distance_cells)
     dy, dx = np.mgrid[-r:r + 1, -r:r + 1]
     inside = np.hypot(dx, dy) < distance_cells
     return np.stack([dx[inside], dy[inside]], axis=1)
-
-
-class _Search:
-    """SIPP for one rover over its own free cells (kept across its searches: neighbours, heuristics)."""
-
-    def __init__(self, free: np.ndarray, moves: Neighbourhood, vehicle: VehicleSettings, resolution: float,
-                 start_heading: float | None, max_expansions: int) -> None:
-        self.free, self.moves = free, moves
-        self.timing = _Timing.of(vehicle, moves, resolution, start_heading)
-        self.h, self.w = free.shape
-        self.max_expansions = max_expansions
-        self.expanded = 0
-        self.workspace = SearchWorkspace(~free, moves, 1)
-        self._fields: dict[tuple[int, int], np.ndarray] = {}
-        per_cell_s = float(self.timing.move[0])  # seconds per cell straight: TurnCosts' cells to seconds
-        self._turn_bound_s = TurnCosts.travel_time(moves, pivot_model(vehicle), resolution).bound * per_cell_s
-        self._per_cell_s = per_cell_s
-        self._moves_from: dict[int, list[tuple[int, int, int, int]]] = {}
-
-    def _neighbours(self, c: int) -> list[tuple[int, int, int, int]]:
-        """(heading, x, y, flat index) of every move from cell `c` into a free cell, never cutting a blocked
-        corner (worked out the first time the search stands there)."""
-        got = self._moves_from.get(c)
-        if got is None:
-            y, x = divmod(c, self.w)
-            free, got = self.free, []
-            for d in range(self.moves.connectivity):
-                dx, dy = int(self.moves.dx[d]), int(self.moves.dy[d])
-                nx, ny = x + dx, y + dy
-                if not (0 <= nx < self.w and 0 <= ny < self.h) or not free[ny, nx]:
-                    continue
-                if dx and dy and not (free[y, nx] and free[ny, x]):
-                    continue
-                got.append((d, nx, ny, ny * self.w + nx))
-            self._moves_from[c] = got
-        return got
-
-    def _h(self, goal: tuple[int, int]) -> np.ndarray:
-        """Seconds to `goal` at least, per heading entered in (the last row: the start's) and cell: the exact
-        distance over cells at cruise speed plus the least the turns still needed cost (turn_cost.py's bound);
-        inf where the goal cannot be reached. Admissible and consistent: waiting only adds."""
-        got = self._fields.get(goal)
-        if got is None:
-            dist = self.workspace.distance_field(goal).dist.reshape(self.h + 2, self.w + 2)[1:-1, 1:-1]
-            ys, xs = np.mgrid[0:self.h, 0:self.w]
-            dx, dy = goal[0] - xs, goal[1] - ys
-            cls = ((np.sign(dx) + 1) * 3 + (np.sign(dy) + 1)) * 3 + (np.sign(np.abs(dx) - np.abs(dy)) + 1)
-            turns = self._turn_bound_s[:, cls]  # [K, H, W]
-            got = np.concatenate([turns, np.zeros((1, self.h, self.w))]) + dist * self._per_cell_s
-            self._fields[goal] = got
-        return got
-
-    def leg(self, seeds: list[tuple[float, int, int, int, int]], goal: tuple[int, int], final: bool,
-            reserved: _Reservations, states: list[_State]) -> list[int]:
-        """States reaching `goal` (on the last goal: in a safe interval that never ends) around `reserved`,
-        the earliest first and then one per heading arriving within a pivot of it; [] if none. `seeds`: (time,
-        x, y, heading, parent state) to start from (heading -1: the start heading); `states` grows with the
-        states pushed."""
-        h = self._h(goal)
-        w = self.w
-        heap: list[tuple[float, int]] = []
-        best: dict[tuple[int, int, int], float] = {}
-        for t, x, y, k, parent in seeds:
-            c = y * w + x
-            for j, (s, e) in enumerate(reserved.safe(c)):
-                if s - EPS <= t < e and math.isfinite(h[k, y, x]):
-                    states.append((x, y, k, t, t, parent, 0.0, j))
-                    best[(c, k, j)] = t
-                    heapq.heappush(heap, (t + h[k, y, x], len(states) - 1))
-        found: list[int] = []
-        headings_found: set[int] = set()
-        slack = float(self.timing.turn.max())
-        move, turn_of, pivot_of, first = self.timing.move, self.timing.turn, self.timing.pivot, self.timing.first
-        restart = self.timing.restart
-        while heap:
-            f, s_id = heapq.heappop(heap)
-            x, y, k, t, _, _, _, j = states[s_id]
-            c = y * w + x
-            intervals = reserved.safe(c)
-            if best.get((c, k, j), INF) < t - EPS:
-                continue  # a stale entry: an earlier arrival in this state was pushed since
-            if found and f > states[found[0]][3] + slack:
-                break
-            end = intervals[j][1]
-            if (x, y) == goal and (not final or end == INF):
-                if k not in headings_found:
-                    found.append(s_id)
-                    headings_found.add(k)
-                if final:
-                    break
-                continue
-            self.expanded += 1
-            if self.expanded > self.max_expansions:
-                return []
-            for d, nx, ny, c2 in self._neighbours(c):
-                h2 = h[d, ny, nx]
-                if h2 == INF:
-                    continue
-                ready = t + float(first[d] if k < 0 else turn_of[k, d])
-                stops = k < 0 or bool(pivot_of[k, d])
-                m = float(move[d])
-                for j2, (s2, e2) in enumerate(reserved.safe(c2)):
-                    if e2 <= ready or s2 >= end:
-                        continue
-                    dep = max(ready, s2)
-                    arrive = dep + m + (restart if dep > ready + EPS and not stops else 0.0)
-                    if arrive > end + EPS or arrive >= e2:
-                        continue
-                    key = (c2, d, j2)
-                    if arrive < best.get(key, INF) - EPS:
-                        best[key] = arrive
-                        states.append((nx, ny, d, arrive, dep, s_id, dep - ready, j2))
-                        heapq.heappush(heap, (arrive + h2, len(states) - 1))
-        return found
-
-    def plan(self, member: FleetMember, reserved: _Reservations) -> tuple[list[int], list[_State]]:
-        """The states of `member`'s fastest route through its goals around `reserved` ([] found if none)."""
-        self.expanded = 0
-        states: list[_State] = []
-        seeds = [(0.0, member.start[0], member.start[1], -1, -1)]
-        found: list[int] = []
-        goals = member.goals or (member.start,)  # no goals: it stays (or makes way and comes back)
-        for i, goal in enumerate(goals):
-            found = self.leg(seeds, tuple(goal), i == len(goals) - 1, reserved, states)
-            if not found:
-                return [], states
-            seeds = [(states[s][3], states[s][0], states[s][1], states[s][2], s) for s in found]
-        return found, states
-
-
-def _route(name: str, states: list[_State], last: int, alone_s: float, expanded: int) -> TimedRoute:
-    """The timed route of the state chain ending at `last`."""
-    chain = []
-    s = last
-    while s >= 0:
-        chain.append(states[s])
-        s = states[s][5]
-    chain.reverse()
-    cells, arrive, leave = [], [], []
-    for x, y, _, t, dep, _, _, _ in chain:
-        if cells and (x, y) == tuple(cells[-1]):
-            continue  # a seed of the next leg, where the last one ended
-        if leave:
-            leave[-1] = dep
-        cells.append((x, y))
-        arrive.append(t)
-        leave.append(INF)
-    return TimedRoute(name, np.array(cells, dtype=np.int64).reshape(-1, 2), np.array(arrive), np.array(leave),
-                      float(arrive[-1]), alone_s, float(sum(c[6] for c in chain)), expanded)
 
 
 def plan_fleet(blocked: np.ndarray, resolution: float, members: list[FleetMember], *, connectivity: int = 4,
@@ -450,25 +222,30 @@ class _Fleet:
         self.apart = (np.add.outer(r, r) + gap_m) / resolution + reach
         self.disks = [_disk((ri + max(r) + gap_m) / resolution + reach) for ri in r]
         self.pair_disks = [[_disk(d) for d in row] for row in self.apart]
-        self.searches = [_Search(free, moves, m.vehicle, resolution, m.start_heading, max_expansions)
+        self.searches = [SafeIntervalSearch(free, moves, m.vehicle, resolution, m.start_heading, max_expansions)
                          for m, free in zip(members, self.frees, strict=True)]
         self.alone: list[float] = []
         self.alone_routes: list[TimedRoute] = []
         for i, m in enumerate(members):
-            route = self._plan(i, _Reservations())
+            route = self._plan(i, self._held())
             if route is None:
                 raise NoRouteError(f"{m.name}: no route to its goals even with no other rover in the map")
             route.alone_s = route.travel_s
             self.alone_routes.append(route)
             self.alone.append(route.travel_s)
 
-    def _plan(self, i: int, reserved: _Reservations) -> TimedRoute | None:
+    def _held(self) -> Reservations:
+        return Reservations(self.w * self.h)
+
+    def _plan(self, i: int, reserved: Reservations) -> TimedRoute | None:
         """Rover i's fastest route around `reserved`, or None."""
-        found, states = self.searches[i].plan(self.members[i], reserved)
-        if not found:
+        m = self.members[i]
+        route = self.searches[i].plan(tuple(m.start), [tuple(g) for g in m.goals] or [tuple(m.start)], reserved)
+        if route is None:
             return None
         alone = self.alone[i] if i < len(self.alone) else math.nan
-        return _route(self.members[i].name, states, found[0], alone, self.searches[i].expanded)
+        return TimedRoute(m.name, route.cells, route.arrive_s, route.leave_s, route.travel_s, alone, route.waits_s,
+                          route.expanded)
 
     def prioritized(self, start_hold_s: float, max_restarts: int) -> tuple[list[TimedRoute] | None, list[int], int]:
         """Routes planned one after another around the ones before (priority escalation where one finds
@@ -476,20 +253,23 @@ class _Fleet:
         order = sorted(range(len(self.members)), key=lambda i: -self.alone[i])  # least slack first
         for restarts in range(max_restarts + 1):
             routes: dict[int, TimedRoute] = {}
+            planned = self._held()  # what the routes planned so far hold
             failed = None
             for n, i in enumerate(order):
-                reserved = _Reservations()
-                for j, route in routes.items():
-                    for (x, y), a, b in zip(*_occupancy(route), strict=True):
-                        _reserve_cells(reserved, self.disks[j], int(x), int(y), self.w, self.h, float(a), float(b))
+                reserved = self._held()
+                reserved.extend(planned)
                 for j in order[n + 1:]:  # not planned yet: at its start for a while
                     sx, sy = self.members[j].start
-                    _reserve_cells(reserved, self.disks[j], sx, sy, self.w, self.h, 0.0, start_hold_s)
+                    _reserve_cells(reserved, self.disks[j], np.array([sx]), np.array([sy]), self.w, self.h,
+                                   np.zeros(1), np.full(1, start_hold_s))
                 route = self._plan(i, reserved)
                 if route is None:
                     failed = i
                     break
                 routes[i] = route
+                held = self._held()
+                _reserve_cells(held, self.disks[i], *route.cells.T, self.w, self.h, *_occupancy(route)[1:])
+                planned.extend(held.compact())
             if failed is None:
                 return [routes[i] for i in range(len(self.members))], order, restarts
             if order[0] == failed:
@@ -510,9 +290,10 @@ class _Fleet:
                 return routes
             for i, keeps in conflict:
                 mine = [*constraints.get(i, []), *keeps]
-                reserved = _Reservations()
+                reserved = self._held()
                 for x, y, j, a, b in mine:
-                    _reserve_cells(reserved, self.pair_disks[i][j], x, y, self.w, self.h, a, b)
+                    _reserve_cells(reserved, self.pair_disks[i][j], np.array([x]), np.array([y]), self.w, self.h,
+                                   np.array([a]), np.array([b]))
                 route = self._plan(i, reserved)
                 if route is None:
                     continue
@@ -560,11 +341,13 @@ def _occupancy(route: TimedRoute) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return route.cells, t0, t1
 
 
-def _reserve_cells(reserved: _Reservations, disk: np.ndarray, x: int, y: int, w: int, h: int, t0: float,
-                   t1: float) -> None:
-    xs, ys = disk[:, 0] + x, disk[:, 1] + y
-    ok = (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
-    reserved.add(ys[ok] * w + xs[ok], t0, t1)
+def _reserve_cells(reserved: Reservations, disk: np.ndarray, xs: np.ndarray, ys: np.ndarray, w: int, h: int,
+                   t0: np.ndarray, t1: np.ndarray) -> None:
+    """Hold every cell within `disk` of each cell (xs[i], ys[i]) from t0[i] until t1[i]."""
+    cx, cy = (disk[None, :, 0] + xs[:, None]).ravel(), (disk[None, :, 1] + ys[:, None]).ravel()
+    a, b = np.repeat(t0, len(disk)), np.repeat(t1, len(disk))
+    ok = (cx >= 0) & (cx < w) & (cy >= 0) & (cy < h)
+    reserved.add(cy[ok] * w + cx[ok], a[ok], b[ok])
 
 
 def fleet_conflicts(plan: FleetPlan, gap_m: float, step_s: float = 0.02) -> list[tuple[str, str, float, float]]:

@@ -7,6 +7,7 @@ import json
 import math
 import subprocess
 import sys
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from hypothesis import strategies as st
 
 from rover_planner.common.errors import MissionError, NoRouteError
 from rover_planner.mission.schema import parse_mission
+from rover_planner.planning.action_graph import action_graph, run_in_order
 from rover_planner.planning.fleet import FleetMember, FleetPlan, fleet_conflicts, plan_fleet
 from rover_planner.planning.planner import pivot_model
 from rover_planner.planning.settings import VehicleSettings
@@ -194,3 +196,44 @@ def test_plan_prints_a_fleet_and_run_refuses_it_in_one_line(tmp_path):
                               timeout=300)
         assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
         assert "fleet mission" in done.stderr and "Traceback" not in done.stderr
+
+
+def held_apart(plan: FleetPlan, gap_m: float) -> Callable[[list[int], list[bool]], None]:
+    """A watch for run_in_order: no two rovers ever hold cells (the one reached, and the next while moving)
+    closer than their conflict distance, however fast or slow each goes."""
+    reach = max(float(np.hypot(*np.diff(r.cells, axis=0).T).max(initial=1.0)) for r in plan.routes)
+
+    def watch(at: list[int], moving: list[bool]) -> None:
+        held = [plan.routes[r].cells[at[r]:at[r] + 1 + moving[r]] for r in range(len(at))]
+        for a in range(len(at)):
+            for b in range(a + 1, len(at)):
+                apart = (plan.radii_m[a] + plan.radii_m[b] + gap_m) / plan.resolution + reach
+                d = np.hypot(*(held[a][:, None, :] - held[b][None, :, :]).transpose(2, 0, 1)).min()
+                assert d >= apart - 1e-9, (plan.routes[a].name, plan.routes[b].name, at, moving)
+
+    return watch
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(fleets(), st.integers(0, 2**16))
+def test_executed_in_order_at_any_pace_the_rovers_stay_apart_and_all_arrive(problem, seed):
+    blocked, members, connectivity = problem
+    try:
+        plan = plan_fleet(blocked, 1.0, members, connectivity=connectivity, gap_m=GAP, max_nodes=200)
+    except NoRouteError:
+        assume(False)
+        return
+    graph = action_graph(plan, GAP)
+    lengths = [len(r.cells) for r in plan.routes]
+    assert run_in_order(graph, lengths, seed, held_apart(plan, GAP)) == lengths
+
+
+def test_the_corridor_swap_in_order_one_rover_waits_for_the_other():
+    blocked = corridor_with_bay()
+    plan = plan_fleet(blocked, 1.0, [FleetMember("a", (0, 0), ((6, 0),)), FleetMember("b", (6, 0), ((0, 0),))],
+                      gap_m=GAP)
+    graph = action_graph(plan, GAP)
+    assert graph.edges > 0
+    for seed in range(20):
+        lengths = [len(r.cells) for r in plan.routes]
+        assert run_in_order(graph, lengths, seed, held_apart(plan, GAP)) == lengths

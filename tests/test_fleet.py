@@ -191,6 +191,11 @@ def test_plan_prints_a_fleet_and_run_refuses_it_in_one_line(tmp_path):
     assert [r["name"] for r in out["rovers"]] == ["west", "east"]
     assert out["sum_s"] > out["lower_bound_s"] > 0 and out["method"] == "conflict-based"
     assert all(r["leave_s"][-1] is None and r["cells"][0] == r["start"] for r in out["rovers"])
+    png = tmp_path / "fleet.png"
+    done = subprocess.run([sys.executable, "-m", "rover_planner", "plan", str(path), "--png", str(png)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0 and png.read_bytes()[:4] == b"\x89PNG", done.stderr
+    assert "west" in done.stdout and f"wrote image: {png}" in done.stdout
     for args in (["run", str(path)], ["plan", str(path), "--out", str(tmp_path / "x.waypoints")]):
         done = subprocess.run([sys.executable, "-m", "rover_planner", *args], capture_output=True, text=True,
                               timeout=300)

@@ -125,7 +125,7 @@ def _fleet_summary(mission: Mission, fleet: FleetPlan) -> str:
 def _plan_fleet(args: argparse.Namespace, mission: Mission) -> int:
     from rover_planner.mission.plan import plan_fleet_mission
 
-    for option, value in (("--out", args.out), ("--png", args.png), ("--algorithm", args.algorithm),
+    for option, value in (("--out", args.out), ("--algorithm", args.algorithm),
                           ("--turn-cost", args.turn_cost), ("--compare", args.compare or None)):
         if value is not None:
             raise InputError(mission.source, option, "", "not for a fleet mission (yet): its rovers are planned "
@@ -134,7 +134,13 @@ def _plan_fleet(args: argparse.Namespace, mission: Mission) -> int:
         fleet = plan_fleet_mission(mission, args.connectivity)
     except PlanningError as e:
         raise type(e)(f"{mission.source}: {e}") from None
+    if args.png:
+        from rover_planner.mission.render import render_fleet_png  # matplotlib is slow to import: only when drawing
+
+        render_fleet_png(args.png, mission, fleet)
     print(json.dumps(fleet_json(mission, fleet)) if args.json else _fleet_summary(mission, fleet))
+    if args.png and not args.json:
+        print(f"wrote image: {Path(args.png)}")
     return 0
 
 

@@ -242,3 +242,40 @@ def test_the_corridor_swap_in_order_one_rover_waits_for_the_other():
     for seed in range(20):
         lengths = [len(r.cells) for r in plan.routes]
         assert run_in_order(graph, lengths, seed, held_apart(plan, GAP)) == lengths
+
+
+@pytest.mark.parametrize("name", ["corridor_swap", "warehouse_fleet4", "warehouse_fleet10"])
+def test_the_bundled_fleets_plan_apart(name):
+    from conftest import MISSIONS
+
+    from rover_planner.mission.plan import plan_fleet_mission
+    from rover_planner.mission.schema import load_mission
+
+    mission = load_mission(MISSIONS / f"{name}.yaml")
+    fleet = plan_fleet_mission(mission)
+    members = [FleetMember(v.name, v.start, tuple(v.goals), v.start_heading, v.vehicle) for v in mission.fleet]
+    assert_valid(fleet, mission.grid.blocked, members, 0.3)
+
+
+def test_a_fleet_mission_may_take_another_missions_map_and_world(tmp_path):
+    from conftest import MISSIONS
+
+    from rover_planner.mission.schema import load_mission
+
+    warehouse = load_mission(MISSIONS / "warehouse.yaml")
+    fleet = load_mission(MISSIONS / "warehouse_fleet4.yaml")
+    assert (fleet.grid.blocked == warehouse.grid.blocked).all()
+    assert (fleet.world.blocked == warehouse.world.blocked).all()
+    assert (MISSIONS / "warehouse.yaml").resolve() in fleet.files
+    head = "origin: {lat: 52.0, lon: 4.37}\nvehicles: [{start: [2, 2], goal: [3, 3]}]\n"
+    nested = tmp_path / "nested.yaml"
+    nested.write_text(head + f"map: {{mission: {MISSIONS / 'warehouse_fleet4.yaml'}}}\n")
+    for body, reason in [
+        ("map: {mission: nowhere.yaml}", "file not found"),
+        (f"map: {{mission: {MISSIONS / 'warehouse.yaml'}, resolution: 1.0}}",
+         "takes the other mission's map whole: give no other map field beside it"),
+        (f"map: {{mission: {nested}}}", "names a mission whose map is another's: name that one"),
+    ]:
+        with pytest.raises(MissionError) as e:
+            parse_mission(head + body, "f.yaml", tmp_path)
+        assert str(e.value).startswith("f.yaml: map.mission = ") and reason in str(e.value), str(e.value)

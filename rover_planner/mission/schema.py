@@ -263,6 +263,20 @@ def _vehicle(v: _Reader, base: VehicleSettings) -> VehicleSettings:
     )
 
 
+def _other_mission(m: _Reader, base: Path) -> Mission:
+    """The mission file `map.mission` names, loaded (it must have a map of its own)."""
+    path = (base / m.text("mission")).resolve()
+    if not path.is_file():
+        raise m.fail("mission", f"file not found ({path})")
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (yaml.YAMLError, OSError, UnicodeDecodeError):
+        data = None  # load_mission says what is wrong with it
+    if isinstance(data, dict) and isinstance(data.get("map"), dict) and "mission" in data["map"]:
+        raise m.fail("mission", "names a mission whose map is another's: name that one")
+    return load_mission(path)
+
+
 def _pose_and_goals(r: _Reader, grid: GridMap) -> tuple[Cell, float | None, list[Cell]]:
     """`start`, `start_heading` and `goal` or `goals` of a mission (or of one of its `vehicles`)."""
     if not r.has("start"):
@@ -324,9 +338,16 @@ def parse_mission(text: str, source: str, base: Path | None = None) -> Mission:
 
     if not r.has("map"):
         raise r.fail("map", "is required")
-    blocked, resolution, files = _load_map(r.sub("map", _MAP_FIELDS), base, None)
+    m = r.sub("map", _MAP_FIELDS | {"mission"})
+    if m.has("mission"):  # another mission's map (and its world, unless this one has its own)
+        if len(m.data) > 1:
+            raise m.fail("mission", "takes the other mission's map whole: give no other map field beside it")
+        other = _other_mission(m, base)
+        blocked, resolution, files = other.grid.blocked, other.grid.resolution, list(other.files)
+    else:
+        blocked, resolution, files = _load_map(m, base, None)
     grid = GridMap(blocked, resolution)
-    world = grid
+    world = other.world if m.has("mission") and not r.has("world") else grid
     if r.has("world"):
         w = r.sub("world", _MAP_FIELDS)
         if any(w.has(k) for k in ("size", "ascii", "file")):

@@ -145,10 +145,12 @@ def hidden_obstacles(mission: Mission, recipe: WorldRecipe, index: int) -> list[
 
 
 def _absolute_files(section: Any, base: Path) -> Any:
-    """A map/world section with its `file` made absolute: the generated mission is written elsewhere."""
-    if isinstance(section, dict) and isinstance(section.get("file"), str):
-        return {**section, "file": str((base / section["file"]).resolve())}
-    return section
+    """A map/world section with its `file` (or `mission`, another mission's map) made absolute: the generated
+    mission is written elsewhere."""
+    if not isinstance(section, dict):
+        return section
+    return {**section, **{k: str((base / section[k]).resolve()) for k in ("file", "mission")
+                          if isinstance(section.get(k), str)}}
 
 
 def mission_document(base: dict[str, Any], base_dir: Path, hidden: list[dict[str, Any]],

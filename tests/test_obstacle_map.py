@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from rover_planner.planning.obstacle_map import UNKNOWN, cells_hit, obstacle_points, off_known
+from rover_planner.planning.obstacle_map import UNKNOWN, across_edges, cells_hit, obstacle_points, off_known
 
 
 def _random_case(seed: int) -> tuple[np.ndarray, float, np.ndarray]:
@@ -59,3 +59,48 @@ def test_obstacle_points_lie_at_the_range_and_bearing_read(body_frame: bool) -> 
         bearing = math.degrees(math.atan2(px - x, py - y))
         want = offset + 5.0 * i + (heading if body_frame else 0.0)
         assert (bearing - want + 180.0) % 360.0 - 180.0 == pytest.approx(0.0, abs=1e-9)
+
+
+def _first_blocked(blocked: np.ndarray, res: float, x: float, y: float, bearing: float) -> float | None:
+    """Distance along a ray (compass `bearing` from (x, y)) to the first blocked cell's face, stepping 0.5 mm."""
+    h, w = blocked.shape
+    dx, dy = math.sin(math.radians(bearing)), math.cos(math.radians(bearing))
+    for i in range(1, int(40 * res / 0.0005)):
+        d = i * 0.0005
+        cx, cy = math.floor((x + d * dx) / res), math.floor((y + d * dy) / res)
+        if not (0 <= cx < w and 0 <= cy < h):
+            return None
+        if blocked[cy, cx]:
+            return d
+    return None
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_a_reading_lands_in_the_blocked_cell_its_ray_met_even_grazing_a_face(seed: int) -> None:
+    """A ray to a cell-aligned obstacle, its range in whole cm and the pose 1 cm off: across_edges puts every
+    reading it keeps in a blocked cell, and keeps all but those at a corner. (Floored into cells as they
+    are, grazing readings land in the free cell before the face: counted, so that this test is seen to have
+    something to catch.)"""
+    rng = np.random.default_rng(seed)
+    res = float(rng.choice([0.25, 0.5, 1.0]))
+    blocked = rng.random((12, 12)) < 0.2
+    free = np.argwhere(~blocked)
+    cy, cx = free[rng.integers(len(free))]
+    x, y = (cx + rng.uniform(0.2, 0.8)) * res, (cy + rng.uniform(0.2, 0.8)) * res
+    missed_raw = placed = readings = 0
+    for bearing in rng.uniform(0.0, 360.0, 30):
+        d = _first_blocked(blocked, res, x, y, float(bearing))
+        if d is None:
+            continue
+        reading = np.array([math.floor(d * 100)])  # whole cm
+        px, py = x + rng.uniform(-0.01, 0.01), y + rng.uniform(-0.01, 0.01)  # where the planner thinks it is
+        pts = obstacle_points(px, py, float(bearing), reading, 5.0, 0.0, 0, 4000, body_frame=True)
+        for hx, hy in cells_hit(across_edges(pts, (px, py), res, 0.025), res, blocked.shape).tolist():
+            assert blocked[hy, hx], (bearing, d, pts.tolist())
+            placed += 1
+        (rx, ry), = cells_hit(pts, res, blocked.shape).tolist()
+        missed_raw += not blocked[ry, rx]
+        readings += 1
+    assert placed >= 0.6 * readings  # only readings at a corner are left out
+    if seed == 0:
+        assert missed_raw > 0

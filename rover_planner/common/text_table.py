@@ -12,7 +12,7 @@ from __future__ import annotations
 
 def text_table(heads: list[str], rows: list[list[str]], left: int = 1) -> list[str]:
     """The lines of a table: the first `left` columns flush left (names), the others flush right (figures)."""
-    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(heads)]
+    widths = [max([len(h), *(len(r[i]) for r in rows)]) for i, h in enumerate(heads)]
 
     def line(cells: list[str]) -> str:
         return "  ".join(c.ljust(w) if i < left else c.rjust(w)

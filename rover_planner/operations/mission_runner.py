@@ -47,7 +47,7 @@ from rover_planner.mission.plan import home_point
 from rover_planner.mission.schema import Mission
 from rover_planner.planning.clearance import clearance
 from rover_planner.planning.grid import GridMap, inflate
-from rover_planner.planning.obstacle_map import cells_hit, obstacle_points, off_known
+from rover_planner.planning.obstacle_map import across_edges, cells_hit, obstacle_points, off_known
 from rover_planner.planning.planner import plan_route, plans_for_a_car
 from rover_planner.planning.route import route_metrics
 from rover_planner.planning.settings import PlannerSettings
@@ -55,6 +55,8 @@ from rover_planner.telemetry.run_log import RunLog
 
 # Range in whole cm, position in 1e-7 deg, the pose carried forward between reports: a few cm.
 SENSING_TOLERANCE_M = 0.05
+# A reading this near a cell edge met the face there (whole-cm range, a pose a cm off): across_edges.
+FACE_SNAP_M = 0.025
 STALE_POSE_S = 0.25  # a lidar report is placed from a pose at most this old: 10 Hz asked, one lost at most
 LINK_LOST_S = 3.0  # heartbeats come at 1 Hz: three missed in a row is a lost link
 GCS_HEARTBEAT_S = 1.0
@@ -665,8 +667,9 @@ class MissionRun:
         points = obstacle_points(x, y, heading, np.array(msg.distances), increment, msg.angle_offset,
                                  msg.min_distance, msg.max_distance, body)
         self.log.obstacles(points)
-        cells = cells_hit(points[off_known(points, self.known, self.res, SENSING_TOLERANCE_M)], self.res,
-                          self.known.shape)
+        seen = across_edges(points[off_known(points, self.known, self.res, SENSING_TOLERANCE_M)], (x, y), self.res,
+                            FACE_SNAP_M)
+        cells = cells_hit(seen, self.res, self.known.shape)
         if len(cells) == 0:
             return
         new = cells[~self.known[cells[:, 1], cells[:, 0]]]

@@ -80,6 +80,41 @@ def _off_known(pts: np.ndarray, blocked: np.ndarray, resolution: float, toleranc
     return out
 
 
+def across_edges(points: np.ndarray, origin: tuple[float, float], resolution: float, snap_m: float) -> np.ndarray:
+    """`points` read by rays from `origin`, each within `snap_m` of a cell edge moved just across it in the
+    ray's direction: the obstacle whose face the ray met lies beyond the edge, not in the cell the ray was
+    crossing. Without it a ray grazing a face (a wall it runs nearly along) puts its reading, a centimetre of
+    range or pose error short, in the free cell below the face, and that false obstacle can close a passage.
+    A reading within `snap_m` of two edges (a corner: either face may be the one met) is left out; other
+    readings of the same obstacle place it.
+
+    >>> across_edges(np.array([[4.5, 0.995], [4.5, 0.7], [2.01, 2.99]]), (0.5, 0.5), 1.0, 0.05).round(3).tolist()
+    [[4.5, 1.0], [4.5, 0.7]]
+    """
+    pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+    return _across_edges(pts, float(origin[0]), float(origin[1]), float(resolution), float(snap_m))
+
+
+@njit(cache=True)
+def _across_edges(pts: np.ndarray, ox: float, oy: float, resolution: float, snap_m: float) -> np.ndarray:
+    out = np.empty_like(pts)
+    nudge = 1e-6 * resolution  # onto the far side of the edge, not on it
+    n = 0
+    for i in range(len(pts)):
+        x, y = pts[i, 0], pts[i, 1]
+        ex, ey = round(x / resolution) * resolution, round(y / resolution) * resolution
+        near_x, near_y = abs(x - ex) <= snap_m, abs(y - ey) <= snap_m
+        if near_x and near_y:
+            continue
+        if near_x and x != ox:
+            x = ex + nudge if x > ox else ex - nudge
+        if near_y and y != oy:
+            y = ey + nudge if y > oy else ey - nudge
+        out[n, 0], out[n, 1] = x, y
+        n += 1
+    return out[:n].copy()
+
+
 def cells_hit(points: np.ndarray, resolution: float, shape: tuple[int, int]) -> np.ndarray:
     """The distinct (x, y) cells of a (height, width) map that `points` fall in, in order of x, then y."""
     pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)

@@ -32,7 +32,7 @@ from rover_planner.planning.car_lattice import (
 from rover_planner.planning.driven_route import DrivableMarks, DriveModel, drivable_marks
 from rover_planner.planning.grid import GridMap, inflate, margin_cost
 from rover_planner.planning.moves import neighbourhood
-from rover_planner.planning.obstacle_map import cells_hit, obstacle_points, off_known
+from rover_planner.planning.obstacle_map import across_edges, cells_hit, obstacle_points, off_known
 from rover_planner.planning.paper_astar import paper_astar
 from rover_planner.planning.route import RouteMetrics, move_bearings, route_metrics, turning_point_indices
 from rover_planner.planning.search_core import SearchLimits, free_region_size
@@ -85,7 +85,7 @@ def warm_up() -> None:
     predict_arrivals(jog.astype(float), 0.0, PivotModel(1.0, 1.0, 60.0, 60.0, 0.0))
     # The lidar fusion's too (~60 ms from numba's cache): at the first report the drive would stall for them.
     points = obstacle_points(0.5, 0.5, 0.0, np.array([10]), 5.0, 0.0, 10, 100, True)
-    cells_hit(points[off_known(points, free, 1.0, 0.05)], 1.0, free.shape)
+    cells_hit(across_edges(points[off_known(points, free, 1.0, 0.05)], (0.5, 0.5), 1.0, 0.05), 1.0, free.shape)
     # The fleet's safe-interval search (planning/fleet.py).
     held = Reservations(9)
     held.add(np.array([4]), 0.5, 1.0)

@@ -124,12 +124,14 @@ def _fleet_summary(mission: Mission, fleet: FleetPlan) -> str:
 
 def _plan_fleet(args: argparse.Namespace, mission: Mission) -> int:
     from rover_planner.mission.plan import plan_fleet_mission
+    from rover_planner.planning.sipp import warm_up
 
     for option, value in (("--out", args.out), ("--algorithm", args.algorithm),
                           ("--turn-cost", args.turn_cost), ("--compare", args.compare or None)):
         if value is not None:
             raise InputError(mission.source, option, "", "not for a fleet mission (yet): its rovers are planned "
                              "together, on the travel-time cost")
+    warm_up()
     try:
         fleet = plan_fleet_mission(mission, args.connectivity)
     except PlanningError as e:

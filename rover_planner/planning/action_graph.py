@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rover_planner.planning.fleet import FleetPlan
+from rover_planner.planning.fleet import FleetPlan, occupancy
 
 
 @dataclass(frozen=True)
@@ -59,11 +59,7 @@ class ActionGraph:
 def action_graph(plan: FleetPlan, gap_m: float) -> ActionGraph:
     """The dependencies of `plan` (planned with `gap_m` between footprints), see the module."""
     n = len(plan.routes)
-    holds = []  # per rover: cells and the time each is held from and until
-    for r in plan.routes:
-        t0 = np.concatenate([[0.0], r.leave_s[:-1]])
-        t1 = np.concatenate([r.arrive_s[1:], [np.inf]])
-        holds.append((r.cells, t0, t1))
+    holds = [occupancy(r) for r in plan.routes]  # per rover: cells and the time each is held from and until
     reach = float(np.max([np.hypot(*np.diff(r.cells, axis=0).T).max(initial=1.0) for r in plan.routes]))
     waits: list[list[list[tuple[int, int]]]] = [[[] for _ in r.cells] for r in plan.routes]
     for a in range(n):

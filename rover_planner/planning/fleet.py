@@ -268,7 +268,7 @@ class _Fleet:
                     break
                 routes[i] = route
                 held = self._held()
-                _reserve_cells(held, self.disks[i], *route.cells.T, self.w, self.h, *_occupancy(route)[1:])
+                _reserve_cells(held, self.disks[i], *route.cells.T, self.w, self.h, *occupancy(route)[1:])
                 planned.extend(held.compact())
             if failed is None:
                 return [routes[i] for i in range(len(self.members))], order, restarts
@@ -312,7 +312,7 @@ class _Fleet:
         Resolving a whole encounter at once, rather than its first instant, is what keeps the search small
         where rovers close on each other down a corridor: the first instant alone is resolved by a wait as
         short as one cell's hold, and the next instant conflicts again."""
-        occ = [_occupancy(r) for r in routes]
+        occ = [occupancy(r) for r in routes]
         best = None
         for a in range(len(routes)):
             for b in range(a + 1, len(routes)):
@@ -333,7 +333,7 @@ class _Fleet:
                 (b, [(int(ca[k, 0]), int(ca[k, 1]), a, float(a0[k]), float(a1[k])) for k in ia]))
 
 
-def _occupancy(route: TimedRoute) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def occupancy(route: TimedRoute) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """What `route` holds: each cell from the start of the move into it to the end of the move out of it (the
     start from 0, the last for ever), as (cells, from, until)."""
     t0 = np.concatenate([[0.0], route.leave_s[:-1]])

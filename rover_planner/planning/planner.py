@@ -37,7 +37,6 @@ from rover_planner.planning.paper_astar import paper_astar
 from rover_planner.planning.route import RouteMetrics, move_bearings, route_metrics, turning_point_indices
 from rover_planner.planning.search_core import SearchLimits, free_region_size
 from rover_planner.planning.settings import PlannerSettings, VehicleSettings
-from rover_planner.planning.sipp import Reservations, SafeIntervalSearch
 from rover_planner.planning.travel_time import predict_arrivals
 from rover_planner.planning.turn_cost import CORNER_TIE_S, PivotModel, TurnCosts, auto_turn_cost_m
 
@@ -86,10 +85,6 @@ def warm_up() -> None:
     # The lidar fusion's too (~60 ms from numba's cache): at the first report the drive would stall for them.
     points = obstacle_points(0.5, 0.5, 0.0, np.array([10]), 5.0, 0.0, 10, 100, True)
     cells_hit(across_edges(points[off_known(points, free, 1.0, 0.05)], (0.5, 0.5), 1.0, 0.05), 1.0, free.shape)
-    # The fleet's safe-interval search (planning/fleet.py).
-    held = Reservations(9)
-    held.add(np.array([4]), 0.5, 1.0)
-    SafeIntervalSearch(~free, neighbourhood(4), VehicleSettings(), 1.0, None).plan((0, 0), [(2, 2)], held.compact())
 
 
 def resolve_turn_cost_m(settings: PlannerSettings, vehicle: VehicleSettings) -> float:

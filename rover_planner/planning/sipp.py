@@ -34,10 +34,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from rover_planner.planning.moves import Neighbourhood, angle_between
+from rover_planner.planning.moves import Neighbourhood, angle_between, neighbourhood
+from rover_planner.planning.planner import pivot_model
 from rover_planner.planning.search_core import SearchWorkspace
 from rover_planner.planning.settings import VehicleSettings
-from rover_planner.planning.turn_cost import PivotModel, TurnCosts
+from rover_planner.planning.turn_cost import TurnCosts
 
 EPS = 1e-9
 _OK, _FULL, _LIMIT = 0, 1, 2  # how a leg's kernel ended: done, out of room for states, out of expansions
@@ -293,9 +294,7 @@ class SafeIntervalSearch:
         self.free = np.ascontiguousarray(free, dtype=np.bool_)
         self.h, self.w = free.shape
         self.moves = moves
-        angle = 0.0 if vehicle.steering == "ackermann" else vehicle.pivot_angle_deg
-        model = PivotModel(vehicle.speed_m_s, vehicle.accel_m_s2, vehicle.pivot_rate_deg_s, angle,
-                           vehicle.pivot_delay_s)
+        model = pivot_model(vehicle)
         self.move = moves.step * resolution / vehicle.speed_m_s
         self.turn = np.asarray(model.lost_s(moves.turn_deg), dtype=float)
         self.pivot = np.asarray(model.pivots(moves.turn_deg), dtype=np.bool_)
@@ -376,3 +375,12 @@ class SafeIntervalSearch:
             leave.append(math.inf)
         xy = np.array([[c % self.w, c // self.w] for c in cells], dtype=np.int64).reshape(-1, 2)
         return Route(xy, np.array(arrive), np.array(leave), float(sum(st_wait[s] for s in chain)), self.expanded)
+
+
+def warm_up() -> None:
+    """Load the compiled kernels (compiling once if needed) with a tiny search, so that a fleet's planning
+    time is planning alone. Only fleets use them: the single rover's start-up does not pay for this."""
+    held = Reservations(9)
+    held.add(np.array([4]), 0.5, 1.0)
+    free = np.ones((3, 3), dtype=bool)
+    SafeIntervalSearch(free, neighbourhood(4), VehicleSettings(), 1.0, None).plan((0, 0), [(2, 2)], held.compact())

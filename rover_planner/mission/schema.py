@@ -274,13 +274,14 @@ def _other_mission(m: _Reader, base: Path) -> Mission:
     path = (base / m.text("mission")).resolve()
     if not path.is_file():
         raise m.fail("mission", f"file not found ({path})")
+    text = _read(path)
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (yaml.YAMLError, OSError, UnicodeDecodeError):
-        data = None  # load_mission says what is wrong with it
+        data = yaml.safe_load(text)
+    except yaml.YAMLError:
+        data = None  # parse_mission says what is wrong with it
     if isinstance(data, dict) and isinstance(data.get("map"), dict) and "mission" in data["map"]:
         raise m.fail("mission", "names a mission whose map is another's: name that one")
-    return load_mission(path)
+    return _parsed(text, path)
 
 
 def _pose_and_goals(r: _Reader, grid: GridMap) -> tuple[Cell, float | None, list[Cell]]:
@@ -412,11 +413,19 @@ def parse_mission(text: str, source: str, base: Path | None = None) -> Mission:
 def load_mission(path: str | Path) -> Mission:
     """Read and validate the mission file at `path`."""
     path = Path(path)
+    return _parsed(_read(path), path)
+
+
+def _read(path: Path) -> str:
     try:
-        text = path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise MissionError(str(path), None, "", "mission file not found") from None
     except (OSError, UnicodeDecodeError) as e:
         raise MissionError(str(path), None, "", f"cannot read mission file: {e}") from None
+
+
+def _parsed(text: str, path: Path) -> Mission:
+    """The mission file at `path`, whose text is `text`, with itself first among its files."""
     mission = parse_mission(text, str(path), path.parent)
     return Mission(**{**mission.__dict__, "files": [path.resolve(), *mission.files]})

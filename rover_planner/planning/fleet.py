@@ -53,12 +53,11 @@ from rover_planner.planning.grid import GridMap
 from rover_planner.planning.moves import Neighbourhood, neighbourhood
 from rover_planner.planning.planner import planning_grid
 from rover_planner.planning.settings import VehicleSettings
-from rover_planner.planning.sipp import Reservations, SafeIntervalSearch
+from rover_planner.planning.sipp import MAX_EXPANDED, Reservations, SafeIntervalSearch
 
 INF = math.inf
 EPS = 1e-9
 START_HOLD_S = 5.0  # how long a rover not yet planned is taken to hold its start cell
-MAX_EXPANSIONS = 200_000  # per rover: a search that runs longer counts as finding no route
 MAX_RESTARTS = 4  # priority escalations before conflict-based search takes over
 MAX_NODES = 2000  # conflict-based search nodes before the fleet counts as unplannable
 # A conflict-based search constraint on a rover: keep out of the conflict distance of cell (x, y), which rover j
@@ -161,7 +160,7 @@ def _disk(distance_cells: float) -> np.ndarray:
 
 
 def plan_fleet(blocked: np.ndarray, resolution: float, members: list[FleetMember], *, connectivity: int = 4,
-               gap_m: float = 0.3, start_hold_s: float = START_HOLD_S, max_expansions: int = MAX_EXPANSIONS,
+               gap_m: float = 0.3, start_hold_s: float = START_HOLD_S, max_expansions: int = MAX_EXPANDED,
                max_restarts: int = MAX_RESTARTS, max_nodes: int = MAX_NODES) -> FleetPlan:
     """Timed routes for `members` on the map `blocked[y, x]` (cells of `resolution` metres) that keep every
     two rovers' centres at least their radii plus `gap_m` apart; raises NoRouteError naming the rover that
@@ -179,7 +178,7 @@ def plan_fleet(blocked: np.ndarray, resolution: float, members: list[FleetMember
         connectivity (int, 4): 4 or 8 neighbours.
         gap_m (float, 0.3): clearance kept between two footprints, for the vehicles' tracking error.
         start_hold_s (float, START_HOLD_S): how long a rover not yet planned holds its start cell.
-        max_expansions (int, MAX_EXPANSIONS): per rover and search.
+        max_expansions (int, MAX_EXPANDED): per rover and search.
         max_restarts (int, MAX_RESTARTS): priority escalations before conflict-based search.
         max_nodes (int, MAX_NODES): conflict-based search nodes before giving up.
     """

@@ -41,6 +41,7 @@ from rover_planner.planning.settings import VehicleSettings
 from rover_planner.planning.turn_cost import TurnCosts
 
 EPS = 1e-9
+MAX_EXPANDED = 200_000  # per search: one that runs longer counts as finding no route
 _OK, _FULL, _LIMIT = 0, 1, 2  # how a leg's kernel ended: done, out of room for states, out of expansions
 
 
@@ -286,11 +287,11 @@ class SafeIntervalSearch:
         vehicle (VehicleSettings): its speed, acceleration and pivots (turn_cost.PivotModel).
         resolution (float): metres per cell.
         start_heading (float | None): its compass heading at the start; None: any, for nothing.
-        max_expanded (int, 200_000): per search; more counts as no route.
+        max_expanded (int, MAX_EXPANDED): per search; more counts as no route.
     """
 
     def __init__(self, free: np.ndarray, moves: Neighbourhood, vehicle: VehicleSettings, resolution: float,
-                 start_heading: float | None, max_expanded: int = 200_000) -> None:
+                 start_heading: float | None, max_expanded: int = MAX_EXPANDED) -> None:
         self.free = np.ascontiguousarray(free, dtype=np.bool_)
         self.h, self.w = free.shape
         self.moves = moves

@@ -115,6 +115,10 @@ class Link:
         self.stats = LinkStats()
         # Latency and reordering count in this clock: wall time, or the simulation's when lock-stepped.
         self.clock: Callable[[], float] = time.monotonic
+        # Lock-stepped, nothing is heard before the first grant (the clock has not started), and it is dropped
+        # before the impairments: whether a frame beat the grant is wall-clock luck, and a loss draw for it
+        # would shift every later draw (a lossy drive would differ from run to run).
+        self.await_grant = False
         # What crosses the socket is recorded: after loss, with duplicates, at the moment it is sent or parsed.
         self.recorder = recorder
         if recorder is not None:
@@ -211,8 +215,11 @@ class Link:
                 continue
             now = time.monotonic()
             if _is_grant_frame(data):
+                self.await_grant = False
                 self.order += 1
                 heapq.heappush(self.inbox, _Delayed(self.clock(), self.order, data, peer))
+            elif self.await_grant:
+                pass
             elif self.limit.allow(peer, now):
                 self._impaired("in", data, peer, self.inbox)
             else:

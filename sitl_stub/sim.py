@@ -88,6 +88,7 @@ class Simulator:
         self.clock = (lambda: self.t) if lockstep else time.monotonic
         if lockstep:
             link.clock = self.clock
+            link.await_grant = True
         self.gcs_sysids = gcs_sysids  # None: anyone may command; else only these (others still heard)
         self.ignored: dict[int, int] = {}  # sysid -> control messages ignored (not on the allow-list)
         self.gcs_heard: float | None = None  # `clock()` of SYSID_MYGCS's last HEARTBEAT
@@ -205,7 +206,6 @@ class Simulator:
         that handled anything ends after that tick, so each request and answer costs one loop."""
         dt = 1.0 / RATE_HZ
         backlog: list[tuple[Any, tuple[str, int]]] = []
-        first = True
         grantor: tuple[str, int] | None = None  # who granted the last window
         while not self.stopped and (duration is None or self.t < duration):
             # A ground station that was not the last to grant starts a session of its own (a second `run` on
@@ -226,9 +226,7 @@ class Simulator:
                 continue
             before, (msg, address), backlog = backlog[:grant], backlog[grant], backlog[grant + 1:]
             grantor = address
-            before = [(m, a) for m, a in before if not is_grant(m)]
-            if first:  # who spoke before the first grant did not know the clock yet: unheard, as if before boot
-                before, first = [], False
+            before = [(m, a) for m, a in before if not is_grant(m)]  # (the link hears nothing before the first)
             for m, a in before:
                 self.dispatch(m, a)
             handled, ran = bool(before), 0

@@ -14,12 +14,12 @@ from conftest import MISSIONS
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl_harness import NO_BOOT, in_thread
 
-from rover_planner.mavlink.lockstep import GRANT, LockStep, link_clock, recv
+from rover_planner.mavlink.lockstep import GRANT, LockStep, is_grant, link_clock, recv
 from rover_planner.mavlink.vehicle_commands import connect, wait_vehicle
 from rover_planner.mission.schema import load_mission
 from rover_planner.operations.sitl_process import free_udp_port
 from rover_planner.telemetry.log_reader import LogReader, from_vehicle, is_raw, raw_frame, to_vehicle
-from sitl_stub.link import Link
+from sitl_stub.link import Impairment, Link
 from sitl_stub.sim import Simulator
 
 BUSY = "import time\nend = time.monotonic() + 120\nwhile time.monotonic() < end:\n    pass\n"
@@ -80,6 +80,40 @@ def test_what_comes_after_a_grant_waits_for_the_next_window(stepped):
     _grant(conn, 10)
     assert conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=5) is not None
     assert _ack(conn).result_param2 == 6
+
+
+def _answered(chatter: int) -> list[int]:
+    """Which of 40 parameter requests a 50%-lossy lock-stepped vehicle answers, when `chatter` frames reached
+    it before its clock started (as a ground station's heartbeats do while the simulator is booting)."""
+    link = Link("udpin:127.0.0.1:0", impairment=Impairment(loss=0.5), seed=3)
+    sim = Simulator(load_mission(MISSIONS / "paper_setup1.yaml"), link, lockstep=True, **NO_BOOT)
+    with in_thread(sim.run, sim.stop, link.close):
+        conn = connect(f"udpout:127.0.0.1:{link.address[1]}")
+        try:
+            for _ in range(chatter):
+                conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            _grant(conn, 5)
+            assert _ack(conn).result_param2 == 5
+            for i in range(40):
+                conn.mav.param_request_read_send(1, 1, b"", i)
+            _grant(conn, 10)
+            got = []
+            while (m := conn.recv_match(type=["PARAM_VALUE", "COMMAND_ACK"], blocking=True, timeout=5)) is not None:
+                if m.get_type() == "COMMAND_ACK":
+                    break
+                got.append(m.param_index)
+            assert m is not None  # the window's answer came
+            return got
+        finally:
+            conn.close()
+
+
+def test_what_reached_the_vehicle_before_its_clock_started_does_not_change_which_frames_are_lost():
+    # Whether a frame beats the first grant depends on how fast the simulator started: wall-clock luck,
+    # which must not draw the seeded loss dice (it did, and lossy drives differed under load).
+    quiet = _answered(0)
+    assert 0 < len(quiet) < 40  # the loss was real
+    assert _answered(6) == quiet
 
 
 def test_waits_count_simulated_seconds(stepped):
@@ -149,6 +183,30 @@ def _frames(log, pick) -> list[bytes]:
     return [raw_frame(log, m) for ch, m in LogReader(log).messages() if is_raw(ch) and pick(ch)]
 
 
+def _heard(log) -> list[bytes]:
+    """What the planner sent the vehicle, frame by frame, but for what only timed the simulator's start:
+    the first grant is sent again every 0.5 wall seconds until the vehicle answers, and its copies shift
+    the sequence numbers (and so the checksums) of every later frame."""
+    frames = []
+    for data in _frames(log, to_vehicle):
+        body = data[:4] + data[5:10 + data[1]]  # MAVLink 2 without its sequence number and checksum
+        if frames and body == frames[-1] and is_grant(mavlink.MAVLink(None).decode(bytearray(data))):
+            continue
+        frames.append(body)
+    return frames
+
+
+def _scene(log) -> list[tuple[str, object]]:
+    """The planner's Foxglove topics (poses, grids, routes, obstacles) in order, but for their wall-clock stamps."""
+    def unstamped(value):
+        if isinstance(value, dict):
+            return {k: unstamped(v) for k, v in value.items() if k != "timestamp"}
+        return [unstamped(v) for v in value] if isinstance(value, list) else value
+
+    return [(ch.topic, unstamped(json.loads(m.data))) for ch, m in LogReader(log).messages()
+            if ch.topic in {"/vehicle/fix", "/vehicle/pose", "/obstacles", "/map", "/route", "/route/geojson"}]
+
+
 def test_a_drive_is_the_same_frame_for_frame_on_a_loaded_machine(tmp_path):
     # The paper's second set-up in the unknown environment: obstacles found by the lidar, two replans.
     quiet, loaded = tmp_path / "quiet.mcap", tmp_path / "loaded.mcap"
@@ -157,9 +215,10 @@ def test_a_drive_is_the_same_frame_for_frame_on_a_loaded_machine(tmp_path):
     assert summary.startswith("goal reached") and "0 collisions" in summary
     assert _figures(quiet) == _figures(loaded)
     assert _events(quiet) == _events(loaded) and [e[0] for e in _events(quiet)].count("replan") >= 1
-    # Every frame either way, byte for byte: the same messages at the same simulated times in the same order.
-    for pick in (from_vehicle, to_vehicle):
-        a, b = _frames(quiet, pick), _frames(loaded, pick)
+    scene = _scene(quiet)
+    assert [t for t, _ in scene].count("/map") >= 3 and _scene(loaded) == scene
+    # Every frame either way: the same messages at the same simulated times in the same order.
+    for a, b in ((_frames(quiet, from_vehicle), _frames(loaded, from_vehicle)), (_heard(quiet), _heard(loaded))):
         assert len(a) > 100 and a == b
 
 

@@ -27,10 +27,12 @@ from sitl_harness import event_kinds
 
 from rover_planner.mavlink.mavlink_json import message_json
 from rover_planner.mavlink.vehicle_commands import connect
+from rover_planner.mission.schema import load_mission
 from rover_planner.operations.sitl_process import SitlProcess
 from rover_planner.telemetry.foxglove_messages import FOXGLOVE_SCHEMAS
 from rover_planner.telemetry.log_reader import LogReader, from_vehicle, is_raw
 from rover_planner.telemetry.recorder import Recorder
+from rover_planner.telemetry.run_log import RunLog
 
 MISSION = MISSIONS / "paper_setup2.yaml"  # every route of an empty map crosses a wall: a replan is sure
 SCHEMA_DIR = Path(__file__).resolve().parents[1] / "rover_planner" / "telemetry" / "foxglove_schemas"
@@ -389,3 +391,24 @@ def test_log_part_size_must_be_sensible(tmp_path):
     r = subprocess.run([sys.executable, "-m", "rover_planner", "run", str(MISSIONS / "paper_setup1.yaml"),
                         "--log-max-mb", "0.5"], capture_output=True, text=True, timeout=60, cwd=tmp_path)
     assert r.returncode == 2 and "--log-max-mb: expected a size in MB of at least 1, not '0.5'" in r.stderr
+
+
+
+def test_the_grid_is_logged_at_most_once_a_second_of_the_runs_clock(tmp_path):
+    # Lock-stepped, the run's clock is the vehicle's: how slowly the machine went must not change what is logged.
+    mission = load_mission(MISSIONS / "paper_setup1.yaml")
+    simulated = [0.0]
+    rec = Recorder(tmp_path / "grid.mcap")
+    log = RunLog(rec, mission)
+    log.use_clock(lambda: simulated[0])
+    known = mission.grid.blocked.copy()
+    log.grid(known)  # the first: written
+    time.sleep(1.1)  # a slow machine: a wall second passes, no simulated one
+    known[0, 0] = True
+    log.grid(known)  # due within a simulated second
+    log.position(0.0, 0.0, 0.0, 0.5, 0.5, 0.0)
+    simulated[0] = 1.0
+    log.position(0.0, 0.0, 0.0, 0.5, 0.5, 0.0)  # a simulated second on: the changed grid goes out
+    rec.close()
+    topics = [ch.topic for ch, _ in LogReader(tmp_path / "grid.mcap").messages() if ch.topic.startswith("/")]
+    assert topics == ["/map", "/vehicle/fix", "/vehicle/pose", "/vehicle/fix", "/vehicle/pose", "/map"]

@@ -147,6 +147,7 @@ class MissionRun:
         self.alive = alive
         self.show = show or _progress_line
         self.log = log or RunLog(None, mission)
+        self.log.use_clock(self.clock)
         self.client = MissionClient(conn, vehicle.sysid, vehicle.compid)
         self.summary = RunSummary()
         self.goals = list(mission.goals)

@@ -2,7 +2,9 @@
 
 `RunLog(None, mission)` records nothing, so the runner calls it unconditionally. The
 occupancy grid is written at the start, before every plan, and otherwise at most once
-per second while lidar reports add cells (a 4096x4096 map is 16 MiB per copy).
+per second while lidar reports add cells (a 4096x4096 map is 16 MiB per copy): a second of
+`clock`, which the runner sets to its link's, so that a lock-stepped drive logs the same grids
+on any machine.
 
 Example:
     >>> from rover_planner.mission.schema import load_mission
@@ -12,8 +14,10 @@ Example:
 
 from __future__ import annotations
 
+import math
 import sys
 import time
+from collections.abc import Callable
 from importlib import metadata as package_metadata
 from pathlib import Path
 from typing import Any
@@ -27,7 +31,7 @@ from rover_planner.telemetry import foxglove_messages as fox
 from rover_planner.telemetry.log_topics import EVENTS_TOPIC
 from rover_planner.telemetry.recorder import Recorder, file_sha256
 
-GRID_EVERY_NS = 1_000_000_000
+GRID_EVERY_S = 1.0
 
 
 class RunLog:
@@ -37,7 +41,8 @@ class RunLog:
         self.recorder = recorder
         self.mission = mission
         self.routes = 0
-        self._grid_t = -GRID_EVERY_NS
+        self.clock: Callable[[], float] = time.monotonic  # what the grid's once a second counts
+        self._grid_t = -math.inf  # `clock()` of the last grid written
         self._pending_grid: np.ndarray | None = None  # changed since written: due within a second
 
     def session(self, command: str, argv: list[str]) -> None:
@@ -66,22 +71,26 @@ class RunLog:
         t = time.time_ns()
         rec.publish("/vehicle/fix", fox.location_fix(t, lat, lon, alt, heading), t)
         rec.publish("/vehicle/pose", fox.pose_in_frame(t, east, north, heading), t)
-        if self._pending_grid is not None and t - self._grid_t >= GRID_EVERY_NS:
+        if self._pending_grid is not None and self.clock() - self._grid_t >= GRID_EVERY_S:
             self._write_grid(self._pending_grid, t)
+
+    def use_clock(self, clock: Callable[[], float]) -> None:
+        """Count the grid's once a second in `clock` (a lock-stepped link's: simulated seconds)."""
+        self.clock, self._grid_t = clock, -math.inf
 
     def grid(self, known: np.ndarray, now: bool = False) -> None:
         """The planner's grid changed: write it now (`now`) or within a second."""
         if self.recorder is None:
             return
         t = time.time_ns()
-        if now or t - self._grid_t >= GRID_EVERY_NS:
+        if now or self.clock() - self._grid_t >= GRID_EVERY_S:
             self._write_grid(known, t)
         else:
             self._pending_grid = known
 
     def _write_grid(self, known: np.ndarray, t: int) -> None:
         assert self.recorder is not None
-        self._grid_t = t
+        self._grid_t = self.clock()
         self._pending_grid = None
         self.recorder.publish("/map", fox.occupancy_grid(t, known, self.mission.grid.resolution), t)
 

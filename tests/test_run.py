@@ -14,8 +14,12 @@ import pytest
 from conftest import MISSIONS
 from sitl_harness import WALL_MISSION, hears_ctrl_c, simulator_thread, wall_mission
 
+from rover_planner.common.errors import LinkLostError
+from rover_planner.mission.schema import load_mission
+from rover_planner.operations.drive import DriveOptions, drive
 from rover_planner.telemetry.log_analysis import analyse
 from rover_planner.telemetry.log_reader import LogReader
+from rover_planner.telemetry.run_log import RunLog
 from sitl_stub.sim import AUTO
 
 
@@ -133,3 +137,11 @@ def test_upload_command_plans_uploads_and_verifies(tmp_path):
                                   capture_output=True, text=True, timeout=60).stdout)
     assert [(u["items"], u["accepted"]) for u in a["uploads"]] == [(3, True)]
     assert a["messages"]["MISSION_ITEM_INT"] == {"to vehicle": 3, "from vehicle": 3}
+
+
+def test_a_simulator_that_exits_as_it_starts_is_reported_with_its_reason():
+    # A started simulator is waited for while it runs (a loaded machine starts it slowly), not once it has exited.
+    mission = load_mission(MISSIONS / "paper_setup1.yaml")
+    with pytest.raises(LinkLostError, match=r"^the simulator exited with code 2: .*--frame.*'boat'"):
+        drive(mission, MISSIONS / "paper_setup1.yaml", mission.planner, "map", RunLog(None, mission),
+              DriveOptions(sitl_args=("--frame", "boat")))

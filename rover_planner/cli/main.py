@@ -210,7 +210,9 @@ def _logs_parsers(sub: Any) -> None:
 def _link_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gcs-sysid", type=int, default=255, choices=range(1, 256), metavar="1-255",
                    help="our MAVLink system id as a ground station (default 255)")
-    p.add_argument("--wait", type=float, default=10.0, help="seconds to wait for the vehicle's heartbeat")
+    p.add_argument("--wait", type=float, default=10.0,
+                   help="seconds to wait for the vehicle's heartbeat (default 10; a started simulator: at least "
+                        "60 while it runs)")
     p.add_argument("--ready-timeout", type=float, default=60.0, metavar="S",
                    help="seconds to wait for the vehicle to finish booting and find its position (default 60)")
     p.add_argument("--arm-timeout", type=float, default=60.0, metavar="S",

@@ -86,13 +86,14 @@ def connect(url: str, gcs_sysid: int = 255, compid: int = mavlink.MAV_COMP_ID_MI
         raise VehicleError(f"{option} {url}: {getattr(e, 'strerror', None) or e}") from None
 
 
-def wait_vehicle(conn: Any, timeout_s: float = 10.0) -> Vehicle:
+def wait_vehicle(conn: Any, timeout_s: float = 10.0, alive: Callable[[], bool] = lambda: True) -> Vehicle:
     """The first vehicle (not a GCS) whose HEARTBEAT arrives within `timeout_s`; our own
-    heartbeats make a udpout or udpin vehicle aware of us meanwhile."""
+    heartbeats make a udpout or udpin vehicle aware of us meanwhile. Gives up early once `alive()`
+    is false (a simulator we started has exited)."""
     deadline = time.monotonic() + timeout_s
     clock = link_clock(conn)  # beats in the vehicle's time when lock-stepped: the same frames on any machine
     next_beat = -math.inf
-    while time.monotonic() < deadline:
+    while time.monotonic() < deadline and alive():
         if clock() >= next_beat:
             conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
             next_beat = clock() + 1.0

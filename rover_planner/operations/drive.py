@@ -27,6 +27,12 @@ from rover_planner.planning.settings import PlannerSettings
 from rover_planner.telemetry.recorder import Recorder
 from rover_planner.telemetry.run_log import RunLog
 
+# The first heartbeat of a simulator we started, which is ours and alive: a Python process importing numpy
+# and pymavlink and loading its compiled kernels took over 10 s on 2 busy cores (a sweep's 4 cases at once,
+# or `nice` under 2 busy loops). It is waited for while it runs; if it exits, at once. Lock-stepped, how long
+# it took changes nothing of the drive.
+STARTED_SIMULATOR_WAIT_S = 60.0
+
 
 @dataclass(frozen=True)
 class DriveOptions:
@@ -36,7 +42,7 @@ class DriveOptions:
     speedup: float | None = None  # the started simulator's free-running speed-up; None: lock-stepped
     lockstep: bool = False  # with connect_url: the vehicle is a simulator started with --lockstep
     gcs_sysid: int = 255
-    wait_s: float = 10.0
+    wait_s: float = 10.0  # for the vehicle's first heartbeat (a started simulator: at least 60 s while it runs)
     timeout_s: float = 600.0
     ready_timeout_s: float = 60.0  # for the vehicle to boot and find its position
     arm_timeout_s: float = 60.0  # for its arming checks to pass
@@ -54,10 +60,12 @@ def one_rover(mission: Mission) -> Mission:
 
 
 def vehicle_link(url: str, gcs_sysid: int, wait_s: float, rec: Recorder | None,
-                 signing_key: bytes | None = None, lockstep: bool = False) -> tuple[Any, Any]:
+                 signing_key: bytes | None = None, lockstep: bool = False,
+                 alive: Callable[[], bool] = lambda: True) -> tuple[Any, Any]:
     """Connect, record the link, find the vehicle, and ask it for its AUTOPILOT_VERSION (for the log; asked
     with or without one, so that recording does not change what goes over the link). `lockstep`: grant the
-    (simulated) vehicle its time whenever we wait for it (mavlink/lockstep.py)."""
+    (simulated) vehicle its time whenever we wait for it (mavlink/lockstep.py); `alive`: whether the vehicle
+    can still answer (a simulator we started has not exited)."""
     conn = connect(url, gcs_sysid)
     if signing_key is not None:
         sign_connection(conn, signing_key)
@@ -67,7 +75,7 @@ def vehicle_link(url: str, gcs_sysid: int, wait_s: float, rec: Recorder | None,
         rec.attach(conn, "vehicle", url)  # after the LockStep: each grant goes out before the recording is written
     status_watch(conn)  # before the first HEARTBEAT: what the vehicle says of itself, from its first word
     try:
-        vehicle = wait_vehicle(conn, wait_s)
+        vehicle = wait_vehicle(conn, wait_s, alive)
     except RoverPlannerError:
         conn.close()
         raise
@@ -86,11 +94,13 @@ def drive(mission: Mission, mission_path: Path, settings: PlannerSettings, known
     conn = None
     run = None
     try:
+        alive = (lambda: sitl.exited() is None) if sitl is not None else (lambda: True)
+        wait_s = options.wait_s
         if sitl is not None:
             sitl.wait_ready()
-        conn, vehicle = vehicle_link(url, options.gcs_sysid, options.wait_s, log.recorder, options.signing_key,
-                                     stepped)
-        alive = (lambda: sitl.exited() is None) if sitl is not None else (lambda: True)
+            wait_s = max(wait_s, STARTED_SIMULATOR_WAIT_S)
+        conn, vehicle = vehicle_link(url, options.gcs_sysid, wait_s, log.recorder, options.signing_key,
+                                     stepped, alive)
         run = MissionRun(conn, vehicle, mission, settings, known_grid(mission, known), timeout_s=options.timeout_s,
                          alive=alive, show=show, log=log, ready_timeout_s=options.ready_timeout_s,
                          arm_timeout_s=options.arm_timeout_s)

@@ -46,10 +46,6 @@ FIGURES: tuple[tuple[str, str], ...] = (
     ("uploads", "int"), ("upload_resent", "int"), ("min_clearance_m", "float"), ("link_loss", "float"))
 RUN: tuple[tuple[str, str], ...] = (("wall_s", "float"), ("host", "str"), ("error", "str"))
 COLUMNS = AXES + FIGURES + RUN
-# For the started simulator's first heartbeat: a sweep keeps every core busy, and a simulator's start (a
-# Python process importing numpy and pymavlink) was seen to take over 10 s on 2 cores running 4 cases at once.
-# Lock-stepped, the wait changes nothing of the drive.
-STARTUP_WAIT_S = 60.0
 # Wall-clock timings and where it ran: what differs between two runs of the same case.
 WALL_COLUMNS = ("plan_ms", "replan_ms", "wall_s", "host")
 _FROM_LOG = ("uploads", "upload_resent", "min_clearance_m", "link_loss")
@@ -115,7 +111,7 @@ def run_case(case: Case, keep_log: bool = False) -> CaseResult:
             planned = True
             if not case.plan_only:
                 analysis = drive_figures(figures, mission, path, known,
-                                         DriveOptions(wait_s=STARTUP_WAIT_S, timeout_s=case.timeout_s,
+                                         DriveOptions(timeout_s=case.timeout_s,
                                                       sitl_args=sitl_args(case)), log_path)
                 flat = log_row(analysis)
                 row |= {k: flat[k] for k in _FROM_LOG}

@@ -292,14 +292,16 @@ class Simulator:
         self.t += dt
         self._boot()
         v = self.vehicle
-        before = (v.x, v.y, v.heading)
+        before = (v.x, v.y)
         self._drive(dt)
-        if (v.x, v.y) != before[:2] and self._path_collides(before[0], before[1], v.x, v.y):
-            # The world stops the rover at the last free pose: it never passes through an obstacle. The
+        if (v.x, v.y) != before and self._path_collides(before[0], before[1], v.x, v.y):
+            # The world stops the rover at the last free place: it never passes through an obstacle. It
+            # keeps its new heading (a disc turns freely where it stands), so steering can take it off the
+            # wall, as a real rover scrapes off one; one that could not turn would stay pinned for good. The
             # autopilot has no idea it hit something (ArduPilot has no collision sensor): by default it says
             # nothing and keeps its mode; --report-collisions restores the stub's own report and HOLD.
-            v.x, v.y, v.heading = before
-            v.speed = v.turn_rate = 0.0
+            v.x, v.y = before
+            v.speed = 0.0
             self.collisions += 1
             if self.report_collisions:
                 self._set_mode(HOLD)

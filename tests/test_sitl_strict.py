@@ -227,6 +227,23 @@ def test_collision_is_silent_by_default_and_the_mode_stays():
         link.close()
 
 
+def test_a_rover_that_hits_a_wall_at_a_shallow_angle_steers_off_it():
+    # The world stops the footprint, not the steering: a disc turns freely where it stands. (It used to undo
+    # the turn too, and a rover pressed into a wall within WP_PIVOT_ANGLE of its course stayed there for good.)
+    sim, link = _sim()
+    try:
+        load(sim, [(16, 0, 0, 14.5, 9.0)])  # north along the hidden wall's face at x = 15 m
+        sim.arm(True, False)
+        sim.set_mode(AUTO)
+        v = sim.vehicle
+        v.x, v.y, v.heading = 14.69, 5.25, 45.0  # by the wall, heading into it, 45 degrees off the course
+        run_until(sim, lambda: sim.collisions > 0, limit_s=5)
+        run_until(sim, lambda: sim.reached == [1], limit_s=30)
+        assert v.x <= 15.0 - 0.3 + 1e-9  # never through it
+    finally:
+        link.close()
+
+
 def test_ackermann_cannot_pivot_and_turns_no_tighter_than_turn_radius():
     sim, link = _sim(frame="ackermann")
     try:

@@ -1,19 +1,22 @@
 """Clearance is watched from the vehicle's own position, whatever the autopilot: a rover centre within its
 radius of a blocked cell is a violation, inside one a collision, each spell reported once as it begins; a rover
-in AUTO that neither moves nor turns is stalled against something unseen. The vehicle's messages are real
-pymavlink frames, packed and parsed as they would arrive."""
+in AUTO that neither moves nor turns is stalled against something unseen; a lidar report is placed only from a
+heading of its moment. The vehicle's messages are real pymavlink frames, packed and parsed as they would arrive."""
 
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl_harness import wall_mission
 
+from rover_planner.common.errors import VehicleError
 from rover_planner.mavlink.vehicle_commands import ROVER_MODES, Vehicle
 from rover_planner.mission.geo import enu_to_geo
-from rover_planner.operations.mission_runner import MissionRun
+from rover_planner.operations.mission_runner import STALL_LIMIT, UNKNOWN_HDG, MissionRun
 from rover_planner.telemetry.log_reader import LogReader
 from rover_planner.telemetry.recorder import Recorder
 from rover_planner.telemetry.run_log import RunLog
@@ -27,10 +30,11 @@ def _arrived(msg: mavlink.MAVLink_message) -> mavlink.MAVLink_message:
     return mav.decode(bytearray(msg.pack(mav)))
 
 
-def _at(run: MissionRun, t_s: float, east: float, north: float) -> None:
+def _at(run: MissionRun, t_s: float, east: float, north: float, heading: float | None = None) -> None:
     p = enu_to_geo(run.mission.origin, east, north)
+    hdg = UNKNOWN_HDG if heading is None else round(heading * 100)
     run.observe(_arrived(mavlink.MAVLink_global_position_int_message(
-        int(t_s * 1000), round(p.lat * 1e7), round(p.lon * 1e7), 584000, 0, 0, 0, 0, 0)))
+        int(t_s * 1000), round(p.lat * 1e7), round(p.lon * 1e7), 584000, 0, 0, 0, 0, hdg)))
 
 
 def _heartbeat(run: MissionRun, mode: int, armed: bool = True) -> None:
@@ -75,13 +79,29 @@ def test_a_rover_that_stops_moving_in_auto_is_stalled_and_replans(tmp_path):
     shown: list[str] = []
     run, rec = _run(tmp_path, shown)
     _heartbeat(run, ROVER_MODES["AUTO"])
-    run.heading = 90.0
     for i in range(40):  # 4 s at (3, 5.25), facing east, nothing known in the way
-        _at(run, i * 0.1, 3.0, 5.25)
+        _at(run, i * 0.1, 3.0, 5.25, heading=90.0)
     rec.close()
     assert run.summary.collisions == 1 and run.collided  # act() will replan from here
     assert run.known[10, 6] or run.known[10, 7]  # what it pushes against, marked just ahead (east) of it
     assert shown[0].startswith("stalled: the rover has not moved for 3.0 s in AUTO at (3.00, 5.25)")
+
+
+def test_a_rover_that_stalls_again_and_again_where_it_stands_is_stuck(tmp_path):
+    # Pinned against a wall it already knows, it gets the same route after every stall: after STALL_LIMIT
+    # of them the run gives up (and drive() holds the rover), rather than replan for ever.
+    shown: list[str] = []
+    run, _ = _run(tmp_path, shown)
+    _heartbeat(run, ROVER_MODES["AUTO"])
+    t = 0.0
+    with pytest.raises(VehicleError, match=r"^vehicle 1 is stuck at \(3.00, 5.25\): it stalled 6 times in a row"):
+        for _ in range(STALL_LIMIT + 1):
+            for _ in range(32):
+                _at(run, t, 3.0, 5.25, heading=90.0)
+                t += 0.1
+            assert run.collided
+            run.collided = False  # act() replanned
+    assert run.summary.collisions == STALL_LIMIT + 1 and len(shown) == STALL_LIMIT + 1
 
 
 def test_a_rover_holding_is_not_stalled(tmp_path):
@@ -91,3 +111,33 @@ def test_a_rover_holding_is_not_stalled(tmp_path):
         _at(run, i * 0.1, 3.0, 5.25)
     rec.close()
     assert run.summary.collisions == 0 and not run.collided
+
+
+def _lidar_ahead(run: MissionRun, t_s: float, cm: int, heading_s: float, yaw: float, gpi_hdg: float | None) -> None:
+    """ATTITUDE at `heading_s`, then a position and a report at `t_s`: one reading `cm` straight ahead."""
+    run.observe(_arrived(mavlink.MAVLink_attitude_message(int(heading_s * 1000), 0, 0, math.radians(yaw), 0, 0, 0)))
+    _at(run, t_s, 3.1, 5.25, heading=gpi_hdg)
+    distances = [cm] + [801] * 71  # 801: nothing within 8 m
+    run.observe(_arrived(mavlink.MAVLink_obstacle_distance_message(
+        int(t_s * 1e6), mavlink.MAV_DISTANCE_SENSOR_LASER, distances, 5, 10, 800, 5.0, 0.0,
+        mavlink.MAV_FRAME_BODY_FRD)))
+
+
+def test_a_lidar_report_takes_its_heading_from_the_position_of_its_moment(tmp_path):
+    # ATTITUDE lost for 0.2 s (it said north); GLOBAL_POSITION_INT of the report's moment says east.
+    run, rec = _run(tmp_path, [])
+    before = run.known.copy()
+    _lidar_ahead(run, 1.0, 110, heading_s=0.8, yaw=0.0, gpi_hdg=90.0)
+    rec.close()
+    new = np.argwhere(run.known & ~before)
+    assert new.tolist() == [[10, 8]]  # (4.2, 5.25): east of the rover, not north
+
+
+def test_a_lidar_report_without_a_heading_of_its_moment_is_not_placed(tmp_path):
+    # A pivot starts and stops at once: a heading 0.2 s old, carried forward, may put a wall a cell off.
+    run, rec = _run(tmp_path, [])
+    before = run.known.copy()
+    _lidar_ahead(run, 1.0, 110, heading_s=0.8, yaw=0.0, gpi_hdg=None)
+    _lidar_ahead(run, 2.0, 110, heading_s=2.0, yaw=0.0, gpi_hdg=None)  # a fresh ATTITUDE: placed
+    rec.close()
+    assert np.argwhere(run.known & ~before).tolist() == [[12, 6]]  # (3.1, 6.35): north, from the second only

@@ -57,7 +57,14 @@ from rover_planner.telemetry.run_log import RunLog
 SENSING_TOLERANCE_M = 0.05
 # A reading this near a cell edge met the face there (whole-cm range, a pose a cm off): across_edges.
 FACE_SNAP_M = 0.025
-STALE_POSE_S = 0.25  # a lidar report is placed from a pose at most this old: 10 Hz asked, one lost at most
+STALE_POSE_S = 0.25  # a lidar report is placed from a position at most this old: 10 Hz asked, one lost at most
+# ... and from a heading at most this old (a loop of ArduPilot Rover's 50 Hz, and rounding). The position may be
+# carried forward by its velocity (speed changes at most ATC_ACCEL_MAX: cm in a tenth of a second); the heading
+# may not, since a pivot starts and stops at once: carried over one lost ATTITUDE, 60 deg/s put a wall 0.2 m
+# off at 2 m, and false cells walled the rover in (paper set-up 3, 20% loss). The heading comes from ATTITUDE
+# and from GLOBAL_POSITION_INT's hdg (ArduPilot's ahrs.yaw_sensor), so a report lacks one only if both are lost.
+HEADING_MATCH_S = 0.025
+UNKNOWN_HDG = 65535  # GLOBAL_POSITION_INT.hdg when the vehicle does not know its heading
 LINK_LOST_S = 3.0  # heartbeats come at 1 Hz: three missed in a row is a lost link
 GCS_HEARTBEAT_S = 1.0
 # Stopping first: an obstacle on the route nearer than the rover drives while a replan is planned and
@@ -79,6 +86,9 @@ STALL_TURN_DEG = 2.0
 STOPPED_M_S = 0.05  # a car stopped to replan: slower than this
 ALIVE_EVERY_S = 0.1  # wall seconds between looks at a child simulator (a system call), not at every message
 ENDED_EARLY_LIMIT = 3  # missions the vehicle ends with goals left, in a row, before the run gives up
+# Stalls in a row within a cell of the first, each replanned, before the run holds the rover and gives up: a
+# rover pinned against what it knows of (its heading into a known wall) gets the same route every time.
+STALL_LIMIT = 5
 # ArduPilot's output functions (SERVOn_FUNCTION): what says how the frame steers.
 SKID_FUNCTIONS = {73, 74}  # ThrottleLeft, ThrottleRight
 STEERING_FUNCTION = 26  # GroundSteering
@@ -177,6 +187,7 @@ class MissionRun:
         self.recover_why: str | None = None  # "link back" or "vehicle rebooted"
         self.spell: list[Any] | None = None  # the clearance violation going on: [start s, least m, inside]
         self.still: tuple[float, float, float, float] | None = None  # (t, east, north, heading) last moved
+        self.stalls: list[tuple[float, float]] = []  # where the rover stalled, in a row within a cell of the first
         if conn is not None:
             status_watch(conn)
             conn.message_hooks.append(lambda _conn, msg: self._on_message(msg))
@@ -581,6 +592,8 @@ class MissionRun:
         self.log.position(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0, e, n, self.heading or 0.0)
         self.velocity = (msg.vy / 100.0, msg.vx / 100.0)
         self.position_t = msg.time_boot_ms / 1000.0
+        if msg.hdg != UNKNOWN_HDG and self.position_t > self.heading_t:  # newer than ATTITUDE's (or it was lost)
+            self.heading, self.heading_t = msg.hdg / 100.0, self.position_t
         self.sim_time_s = self.boot_offset_s + msg.time_boot_ms / 1000.0
         self._measure_clock()
         if self.started_s is None:
@@ -628,6 +641,8 @@ class MissionRun:
         (between two lidar rays, or lower than the lidar): a collision, marked ahead of it, and a replan."""
         assert self.position is not None
         here = (self.sim_time_s, *self.position, self.heading or 0.0)
+        if self.stalls and math.dist(self.stalls[0], here[1:3]) > self.res:
+            self.stalls = []  # it got away
         moving = self.still is not None and (math.dist(here[1:3], self.still[1:3]) > STALL_MOVE_M or
                                             abs((here[3] - self.still[3] + 180.0) % 360.0 - 180.0) > STALL_TURN_DEG)
         # A completed mission holds the rover still in AUTO until the next one is uploaded and started (an
@@ -641,6 +656,10 @@ class MissionRun:
             self._notice("collision", f"stalled: the rover has not moved for {here[0] - self.still[0]:.1f} s in "
                          f"AUTO at ({here[1]:.2f}, {here[2]:.2f}); something unseen is in the way: replanning",
                          "error", east=here[1], north=here[2])
+            self.stalls.append(here[1:3])
+            if len(self.stalls) > STALL_LIMIT:
+                raise VehicleError(f"vehicle {self.vehicle.sysid} is stuck at ({here[1]:.2f}, {here[2]:.2f}): it "
+                                   f"stalled {len(self.stalls)} times in a row there, and replanning did not free it")
             self._bumped()
             self.collided = True
             self.still = here
@@ -658,8 +677,8 @@ class MissionRun:
     def _obstacles(self, msg: Any) -> None:
         assert self.position is not None
         t = msg.time_usec / 1e6
-        if abs(t - self.position_t) > STALE_POSE_S or abs(t - self.heading_t) > STALE_POSE_S:
-            return  # no pose of that moment (a vehicle that just rebooted, its clock restarted): not placed
+        if abs(t - self.position_t) > STALE_POSE_S or abs(t - self.heading_t) > HEADING_MATCH_S:
+            return  # no pose of that moment (lost, or a vehicle that just rebooted, its clock restarted): not placed
         x = self.position[0] + self.velocity[0] * (t - self.position_t)
         y = self.position[1] + self.velocity[1] * (t - self.position_t)
         heading = (self.heading or 0.0) + self.yaw_rate * (t - self.heading_t)

@@ -20,16 +20,16 @@ from rover_planner.operations.sweep_case import COLUMNS, WALL_COLUMNS
 from rover_planner.operations.sweep_results import ResultsDir, read_rows
 from rover_planner.operations.sweep_spec import load_spec
 
-# 2 generated worlds x 3 algorithms x 2 turn costs: 12 lock-stepped drives. (Not a link loss axis: a lossy
-# link's drive is not reproducible yet, see docs/sweep.md.)
+# A generated world x 3 algorithms x 2 turn costs x a clean and a 10%-lossy link: 12 lock-stepped drives.
 SPEC12 = f"""
 name: twelve
 missions:
-  - generate: {{base: {MISSIONS / "paper_setup3.yaml"}, worlds: 2, obstacles: 2,
+  - generate: {{base: {MISSIONS / "paper_setup3.yaml"}, worlds: 1, obstacles: 2,
                 shapes: [{{rect: [1, 2]}}, {{segment: 2}}], seed: 5}}
 algorithms: [astar, amended, paper]
 known: none
 planner: {{turn_cost: [auto, 1.0]}}
+link: {{loss: [0.0, 0.1]}}
 timeout_s: 120
 """
 
@@ -60,17 +60,17 @@ def test_every_case_is_a_row_with_its_figures(pool_run):
     d, r = pool_run
     rows = _rows(d / "pool")
     assert len(rows) == 12 and "ran 12 cases" in r.stderr and "0 failed" in r.stderr
-    assert {(x["world"], x["algorithm"], x["turn_cost"]) for x in rows.values()} == {
-        (w, a, tc) for w in (0, 1) for a in ("astar", "amended", "paper") for tc in ("auto", "1")}
+    assert {(x["loss"], x["algorithm"], x["turn_cost"]) for x in rows.values()} == {
+        (loss, a, tc) for loss in (0.0, 0.1) for a in ("astar", "amended", "paper") for tc in ("auto", "1")}
     for x in rows.values():
         assert x["error"] == "" and x["hidden"] == 2 and x["known"] == "none"
         assert x["travel_s"] > 0 and x["uploads"] >= 1 and x["wall_s"] > 0
         assert x["goal"] or x["plan_error"], x  # a drive that did not reach the goal says why
     # astar and amended always find a way in a generated world (it keeps the goal reachable).
     assert all(x["goal"] for x in rows.values() if x["algorithm"] != "paper")
-    assert all(x["link_loss"] == 0 for x in rows.values())
+    assert all((x["link_loss"] > 0) == (x["loss"] > 0) for x in rows.values())
     assert len(list((d / "pool" / "logs").glob("*.mcap"))) == 12
-    assert sorted(p.name for p in (d / "pool" / "worlds").iterdir()) == ["paper_setup3-0.yaml", "paper_setup3-1.yaml"]
+    assert sorted(p.name for p in (d / "pool" / "worlds").iterdir()) == ["paper_setup3-0.yaml"]
 
 
 def test_ray_gives_the_same_rows_as_the_process_pool(pool_run):
@@ -92,9 +92,9 @@ def test_ray_gives_the_same_rows_as_the_process_pool(pool_run):
 
 def test_a_row_says_what_compare_says_of_the_same_drive(pool_run):
     d, _ = pool_run
-    row = next(x for x in _rows(d / "pool").values() if x["world"] == 1 and x["algorithm"] == "amended"
+    row = next(x for x in _rows(d / "pool").values() if x["loss"] == 0 and x["algorithm"] == "amended"
                and x["turn_cost"] == "auto")
-    r = _cli("compare", str(d / "pool" / "worlds" / "paper_setup3-1.yaml"), "--algorithms", "amended", "--known",
+    r = _cli("compare", str(d / "pool" / "worlds" / "paper_setup3-0.yaml"), "--algorithms", "amended", "--known",
              "none", "--repeats", "1", "--json")
     assert r.returncode == 0, r.stderr
     (c,) = json.loads(r.stdout)["rows"]

@@ -115,14 +115,17 @@ class Link:
         self.stats = LinkStats()
         # Latency and reordering count in this clock: wall time, or the simulation's when lock-stepped.
         self.clock: Callable[[], float] = time.monotonic
-        # Lock-stepped, nothing is heard before the first grant (the clock has not started), and it is dropped
-        # before the impairments: whether a frame beat the grant is wall-clock luck, and a loss draw for it
-        # would shift every later draw (a lossy drive would differ from run to run).
-        self.await_grant = False
+        self.await_grant = False  # lock-stepped and not granted yet: nothing is heard (lock_step())
         # What crosses the socket is recorded: after loss, with duplicates, at the moment it is sent or parsed.
         self.recorder = recorder
         if recorder is not None:
             recorder.add_link("udp", url, local="vehicle", remote="gcs")
+
+    def lock_step(self, clock: Callable[[], float]) -> None:
+        """Count latency and reordering in the simulation's `clock`, and hear nothing before the first grant
+        (the clock has not started). What comes before it is dropped ahead of the impairments: whether a frame
+        beat the grant is wall-clock luck, and a loss draw for it would shift every later draw."""
+        self.clock, self.await_grant = clock, True
 
     def targets(self) -> list[Peer]:
         """Where telemetry goes: every peer heard from (and the udpout address)."""
@@ -219,7 +222,7 @@ class Link:
                 self.order += 1
                 heapq.heappush(self.inbox, _Delayed(self.clock(), self.order, data, peer))
             elif self.await_grant:
-                pass
+                pass  # unheard, and no dice drawn
             elif self.limit.allow(peer, now):
                 self._impaired("in", data, peer, self.inbox)
             else:

@@ -87,8 +87,7 @@ class Simulator:
         # What timeouts count: the simulation's own time when lock-stepped, else the wall clock.
         self.clock = (lambda: self.t) if lockstep else time.monotonic
         if lockstep:
-            link.clock = self.clock
-            link.await_grant = True
+            link.lock_step(self.clock)
         self.gcs_sysids = gcs_sysids  # None: anyone may command; else only these (others still heard)
         self.ignored: dict[int, int] = {}  # sysid -> control messages ignored (not on the allow-list)
         self.gcs_heard: float | None = None  # `clock()` of SYSID_MYGCS's last HEARTBEAT

@@ -187,7 +187,8 @@ class MissionRun:
         self.recover_why: str | None = None  # "link back" or "vehicle rebooted"
         self.spell: list[Any] | None = None  # the clearance violation going on: [start s, least m, inside]
         self.still: tuple[float, float, float, float] | None = None  # (t, east, north, heading) last moved
-        self.stalls: list[tuple[float, float]] = []  # where the rover stalled, in a row within a cell of the first
+        self.stalled_at: tuple[float, float] | None = None  # the first of the stalls in a row within a cell of it
+        self.stalls = 0  # how many
         if conn is not None:
             status_watch(conn)
             conn.message_hooks.append(lambda _conn, msg: self._on_message(msg))
@@ -641,8 +642,8 @@ class MissionRun:
         (between two lidar rays, or lower than the lidar): a collision, marked ahead of it, and a replan."""
         assert self.position is not None
         here = (self.sim_time_s, *self.position, self.heading or 0.0)
-        if self.stalls and math.dist(self.stalls[0], here[1:3]) > self.res:
-            self.stalls = []  # it got away
+        if self.stalled_at is not None and math.dist(self.stalled_at, here[1:3]) > self.res:
+            self.stalled_at, self.stalls = None, 0  # it got away
         moving = self.still is not None and (math.dist(here[1:3], self.still[1:3]) > STALL_MOVE_M or
                                             abs((here[3] - self.still[3] + 180.0) % 360.0 - 180.0) > STALL_TURN_DEG)
         # A completed mission holds the rover still in AUTO until the next one is uploaded and started (an
@@ -656,10 +657,11 @@ class MissionRun:
             self._notice("collision", f"stalled: the rover has not moved for {here[0] - self.still[0]:.1f} s in "
                          f"AUTO at ({here[1]:.2f}, {here[2]:.2f}); something unseen is in the way: replanning",
                          "error", east=here[1], north=here[2])
-            self.stalls.append(here[1:3])
-            if len(self.stalls) > STALL_LIMIT:
+            self.stalled_at = self.stalled_at or here[1:3]
+            self.stalls += 1
+            if self.stalls > STALL_LIMIT:
                 raise VehicleError(f"vehicle {self.vehicle.sysid} is stuck at ({here[1]:.2f}, {here[2]:.2f}): it "
-                                   f"stalled {len(self.stalls)} times in a row there, and replanning did not free it")
+                                   f"stalled {self.stalls} times in a row there, and replanning did not free it")
             self._bumped()
             self.collided = True
             self.still = here

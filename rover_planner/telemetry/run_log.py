@@ -41,7 +41,7 @@ class RunLog:
         self.recorder = recorder
         self.mission = mission
         self.routes = 0
-        self.clock: Callable[[], float] = time.monotonic  # what the grid's once a second counts
+        self._clock: Callable[[], float] = time.monotonic  # what the grid's once a second counts (use_clock)
         self._grid_t = -math.inf  # `clock()` of the last grid written
         self._pending_grid: np.ndarray | None = None  # changed since written: due within a second
 
@@ -71,26 +71,26 @@ class RunLog:
         t = time.time_ns()
         rec.publish("/vehicle/fix", fox.location_fix(t, lat, lon, alt, heading), t)
         rec.publish("/vehicle/pose", fox.pose_in_frame(t, east, north, heading), t)
-        if self._pending_grid is not None and self.clock() - self._grid_t >= GRID_EVERY_S:
+        if self._pending_grid is not None and self._clock() - self._grid_t >= GRID_EVERY_S:
             self._write_grid(self._pending_grid, t)
 
     def use_clock(self, clock: Callable[[], float]) -> None:
         """Count the grid's once a second in `clock` (a lock-stepped link's: simulated seconds)."""
-        self.clock, self._grid_t = clock, -math.inf
+        self._clock, self._grid_t = clock, -math.inf
 
     def grid(self, known: np.ndarray, now: bool = False) -> None:
         """The planner's grid changed: write it now (`now`) or within a second."""
         if self.recorder is None:
             return
         t = time.time_ns()
-        if now or self.clock() - self._grid_t >= GRID_EVERY_S:
+        if now or self._clock() - self._grid_t >= GRID_EVERY_S:
             self._write_grid(known, t)
         else:
             self._pending_grid = known
 
     def _write_grid(self, known: np.ndarray, t: int) -> None:
         assert self.recorder is not None
-        self._grid_t = self.clock()
+        self._grid_t = self._clock()
         self._pending_grid = None
         self.recorder.publish("/map", fox.occupancy_grid(t, known, self.mission.grid.resolution), t)
 

@@ -100,7 +100,7 @@ def _close_recorder(rec: Recorder | None) -> None:
         if rec.live is not None:  # drained first, so the log's metadata holds what the viewers missed
             _close_live(rec.live)
             rec.metadata("live_view", {"url": rec.live.url, "streamed": rec.live.forwarded,
-                                       "dropped": rec.live.dropped})
+                                       "thinned": rec.live.thinned, "dropped": rec.live.dropped})
         rec.close()
         if rec.failed:
             print(f"rover-planner: log {rec.path} holds what was recorded before: {rec.failed}", file=sys.stderr,

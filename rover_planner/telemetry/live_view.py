@@ -13,6 +13,15 @@ and counted (`dropped`); a thread of its own hands what is queued to the SDK eve
 SEND_EVERY_S, and the SDK keeps at most `message_backlog_size` messages per client and drops
 the oldest for a client that reads too slowly.
 
+Streams are thinned to what a viewer can draw: a telemetry topic's message replaces the one
+before it that is not sent yet (`thinned` counts those never sent), so a stream reaches a viewer
+at most 1 / SEND_EVERY_S times a second however fast the run goes (a lock-stepped run is 20-200x
+real time; a real vehicle's 10-50 Hz streams are not thinned), and it takes no room in the queue.
+Topics where each message is an event (EVENT_TOPICS, EVENT_MESSAGES: plans, routes, the map,
+status texts, commands, the mission and parameter protocols) always go whole. On two cores that
+is what keeps a viewer from slowing the run: every message handed to the SDK costs the run's
+process microseconds, and the viewer's own process the CPU the run and the simulator share.
+
 Latching, as foxglove_bridge does for transient-local topics: every topic's last message, and
 every route (`/route`, `/route/geojson`, up to ROUTES_KEPT), is kept and sent again when a
 client subscribes (and once more RESEND_AGAIN_S later), so a viewer that connects late sees
@@ -27,6 +36,8 @@ Example (needs the `live` extra; port 0 picks a free one):
     >>> view.publish("/planner/events", b'{"kind": "plan"}', 1_700_000_000_000_000_000)
     >>> view.close(); view.forwarded, view.dropped
     (1, 0)
+    >>> is_event("/mavlink/STATUSTEXT"), is_event("/mavlink/ATTITUDE"), is_event("/vehicle/pose")
+    (True, False, False)
 """
 
 from __future__ import annotations
@@ -48,6 +59,10 @@ SEND_EVERY_S = 0.02  # how often the queue goes to the SDK: 50 Hz, faster than a
 RESEND_AGAIN_S = 0.5
 ROUTES_KEPT = 64  # routes sent again to a late subscriber (the initial plan and the latest replans)
 KEPT = {"/route": ROUTES_KEPT, "/route/geojson": ROUTES_KEPT}  # messages kept per topic: 1 unless named here
+# Where every message matters (the rest are streams, thinned to the latest of each send).
+EVENT_TOPICS = frozenset({"/map", "/route", "/route/geojson", "/planner/log", "/planner/events"})
+EVENT_MESSAGES = ("STATUSTEXT", "COMMAND_", "MISSION_", "PARAM_", "HOME_POSITION", "AUTOPILOT_VERSION")
+STREAMED_MISSION = "MISSION_CURRENT"  # the one mission message ArduPilot streams (its EXTENDED_STATUS group)
 INSTALL_HINT = "needs the Foxglove SDK: pip install -e '.[live]'"
 
 
@@ -61,6 +76,14 @@ def live_address(text: str) -> tuple[str, int]:
     if not port.isdigit() or not 0 <= int(port) <= 65535:
         raise argparse.ArgumentTypeError(f"expected [HOST:]PORT with a port from 0 to 65535, not {text!r}")
     return host or DEFAULT_HOST, int(port)
+
+
+def is_event(topic: str) -> bool:
+    """Whether every message of `topic` goes to a viewer (False: a stream, thinned to the latest of each send)."""
+    name = topic.removeprefix("/mavlink/")
+    if name == topic:
+        return topic in EVENT_TOPICS
+    return name.startswith(EVENT_MESSAGES) and name != STREAMED_MISSION
 
 
 class LiveView:
@@ -100,6 +123,10 @@ class LiveView:
         self.dropped = 0  # messages the queue had no room for: lost to the live view, never to the log
         self._channels: dict[str, Any] = {}
         self._topics: dict[int, str] = {}  # SDK channel id -> topic, for subscriptions
+        self._streams: set[str] = set()
+        self._latest: dict[str, tuple[bytes, int]] = {}  # per stream, its message not sent yet
+        self._stream_messages = 0  # published on streams; those not forwarded were thinned
+        self._streams_forwarded = 0
         self._latched: dict[str, deque[tuple[bytes, int]]] = {}
         self._size = queue_size
         self._queue: deque[tuple[str, bytes, int]] = deque()
@@ -121,12 +148,18 @@ class LiveView:
         schema_record = self._fox.Schema(name=schema_name, encoding="jsonschema", data=schema)
         channel = self._fox.Channel(topic, schema=schema_record, message_encoding="json", context=self._context)
         self._topics[channel.id()] = topic
+        if not is_event(topic):
+            self._streams.add(topic)
         # Its BaseChannel: log() without the wrapper's type dispatch, a quarter of the cost (our data is bytes).
         self._channels[topic] = channel.base
 
     def publish(self, topic: str, data: bytes, t_ns: int, *, wait: bool = False) -> None:
         """Queue one JSON message on a declared topic, stamped `t_ns` (ns since the epoch). Never blocks
         unless `wait` (for a replay, which has no run to hold up): a full queue drops it and counts it."""
+        if topic in self._streams:
+            self._stream_messages += 1
+            self._latest[topic] = (data, t_ns)
+            return
         while wait and len(self._queue) >= self._size and self._worker.is_alive():
             time.sleep(SEND_EVERY_S)
         if len(self._queue) >= self._size:
@@ -151,12 +184,27 @@ class LiveView:
             for kept, t in self._latched.get(topic, ()):
                 self._channels[topic].log(kept, t)
         while self._queue:
-            topic, data, t_ns = self._queue.popleft()
-            self._channels[topic].log(data, t_ns)
-            self.forwarded += 1
-            if topic not in self._latched:
-                self._latched[topic] = deque(maxlen=KEPT.get(topic, 1))
-            self._latched[topic].append((data, t_ns))
+            self._send(*self._queue.popleft())
+        # A new dict for publish, this one for us: a message published into it after this (publish had fetched
+        # it before) is not sent, only counted thinned, and its stream's next message replaces it.
+        latest, self._latest = self._latest, {}
+        for topic, (data, t_ns) in list(latest.items()):
+            self._send(topic, data, t_ns)
+            self._streams_forwarded += 1
+
+    def _send(self, topic: str, data: bytes, t_ns: int) -> None:
+        channel = self._channels[topic]
+        if channel.has_sinks():  # log() lets go of the GIL and so costs the run a thread switch: not for nobody
+            channel.log(data, t_ns)
+        self.forwarded += 1
+        if topic not in self._latched:
+            self._latched[topic] = deque(maxlen=KEPT.get(topic, 1))
+        self._latched[topic].append((data, t_ns))
+
+    @property
+    def thinned(self) -> int:
+        """Stream messages never sent, a later one on the same topic having replaced them."""
+        return self._stream_messages - self._streams_forwarded
 
     def _subscribed_to(self, channel_id: int) -> None:
         """A client subscribed (the SDK's thread): the topic's kept messages go again with the next send, after
@@ -182,4 +230,5 @@ class LiveView:
 
     def summary(self) -> str:
         """One line for the command's end: where it was served, what it streamed and dropped."""
-        return f"live view {self.url}: {self.forwarded} messages streamed, {self.dropped} dropped"
+        return (f"live view {self.url}: {self.forwarded} messages streamed, {self.thinned} thinned, "
+                f"{self.dropped} dropped")

@@ -412,3 +412,25 @@ def test_the_grid_is_logged_at_most_once_a_second_of_the_runs_clock(tmp_path):
     rec.close()
     topics = [ch.topic for ch, _ in LogReader(tmp_path / "grid.mcap").messages() if ch.topic.startswith("/")]
     assert topics == ["/map", "/vehicle/fix", "/vehicle/pose", "/vehicle/fix", "/vehicle/pose", "/map"]
+
+
+def test_logs_index_names_the_parts_of_a_log_cut_by_size(tmp_path):
+    from rover_planner.operations.log_index import index_logs
+
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    rec = Recorder(logs / "big.mcap", max_bytes=64 * 1024)
+    rec.metadata("rover-planner", {"command": "run", "mission_name": "m"})
+    mav = mavlink.MAVLink(None, 1, 1)
+    for burst in range(20):
+        for i in range(300):
+            rec.frame("vehicle", "in", mavlink.MAVLink_system_time_message(burst, i).pack(mav))
+        rec.flush()
+    rec.close()
+    (logs / "other.7.mcap").write_bytes((logs / "big.mcap").read_bytes())  # named like a part, but of no log
+    rows = {Path(r["path"]).name: r for r in index_logs(logs, tmp_path / "logs.parquet", workers=1)}
+    assert len(rec.parts) >= 3 and len(rows) == len(rec.parts) + 1
+    for n, part in enumerate(rec.parts, 1):
+        row = rows[part.name]
+        assert (row["first_part"], row["part"], row["error"], row["command"]) == (str(logs / "big.mcap"), n, "", "run")
+    assert (rows["other.7.mcap"]["first_part"], rows["other.7.mcap"]["part"]) == (str(logs / "other.7.mcap"), 1)

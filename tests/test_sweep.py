@@ -115,7 +115,7 @@ def test_logs_index_gives_what_replay_json_gives(pool_run, tmp_path):
     for j in json.loads(replay.stdout):
         x = index[Path(j["log"]).name]
         assert x["error"] == "" and x["vehicle_sysid"] in (1, None) and x["started"] is not None
-        assert x["mission_name"] == "paper_setup3" and x["command"] == "compare"
+        assert x["mission_name"] == "paper_setup3" and x["command"] == "sweep"
         for k in ("complete", "sim_s", "distance_m", "pivoting_s", "turns", "replans", "min_clearance_m",
                   "collisions", "clearance_violations", "waypoints_reached"):
             assert x[k] == j[k], k

@@ -85,12 +85,14 @@ def plan_figures(row: CompareRow, mission: Mission, known: str, repeats: int) ->
 
 
 def drive_figures(row: CompareRow, mission: Mission, path: Path, known: str, options: DriveOptions,
-                  log_path: Path, live: LiveView | None = None) -> LogAnalysis:
+                  log_path: Path, live: LiveView | None = None, session: tuple[str, list[str]] | None = None
+                  ) -> LogAnalysis:
     """Drive the mission with `row.algorithm`; the run's and its log's figures into `row` (`live`: streamed there
-    as it is recorded). Returns the log's analysis, for figures beyond the row's (a sweep's)."""
+    as it is recorded; `session`: the command and command line the log names, compare's by default). Returns the
+    log's analysis, for figures beyond the row's (a sweep's)."""
     rec = Recorder(log_path, live=live)
     log = RunLog(rec, mission)
-    log.session("compare", ["rover-planner", "compare", str(path), "--algorithm", row.algorithm])
+    log.session(*(session or ("compare", ["rover-planner", "compare", str(path), "--algorithm", row.algorithm])))
     settings = replace(mission.planner, algorithm=row.algorithm)
     try:
         s = drive(mission, path, settings, known_setting(known), log, options, show=lambda text: None)

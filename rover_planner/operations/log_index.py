@@ -3,11 +3,13 @@
 A row is the log's `replay --json` figures (`log_row`: the same analysis, flattened) plus what the log
 says of itself: the mission, the command that recorded it, the vehicle (its sysid and autopilot software
 from AUTOPILOT_VERSION) and when it started (its first message, UTC). A log that cannot be read is a row
-with its `error`, never a stopped index. `logs query` asks DuckDB about the table (`sweep_sql`).
+with its `error`, never a stopped index. The parts of a log cut by size are a row each, as `replay`
+analyses them, named by `first_part` and `part` so that a query can group them. `logs query` asks DuckDB
+about the table (`sweep_sql`).
 
 Example:
-    >>> [name for name, _ in COLUMNS][:4]
-    ['path', 'log', 'complete', 'problem']
+    >>> [name for name, _ in COLUMNS][:6]
+    ['path', 'first_part', 'part', 'log', 'complete', 'problem']
 """
 
 from __future__ import annotations
@@ -24,10 +26,26 @@ from rover_planner.operations.sweep_results import write_rows
 from rover_planner.telemetry.log_analysis import analyse
 from rover_planner.telemetry.log_table import COLUMNS as FIGURES
 from rover_planner.telemetry.log_table import log_row
+from rover_planner.telemetry.recorder import part_path
 
 COLUMNS: tuple[tuple[str, str], ...] = (
-    ("path", "str"), *FIGURES, ("mission_name", "str"), ("command", "str"), ("vehicle_sysid", "int"),
-    ("autopilot_sw", "int"), ("started", "time"), ("bytes", "int"), ("error", "str"))
+    ("path", "str"), ("first_part", "str"), ("part", "int"), *FIGURES, ("mission_name", "str"),
+    ("command", "str"), ("vehicle_sysid", "int"), ("autopilot_sw", "int"), ("started", "time"), ("bytes", "int"),
+    ("error", "str"))
+
+
+def part_of(path: Path) -> tuple[Path, int]:
+    """The first part of the log `path` belongs to, and which part it is (a log cut by size: `run.mcap`,
+    `run.2.mcap`, ...; a name like `run.2.mcap` is a part only if `run.mcap` is beside it).
+
+    >>> part_of(Path("/no/such/run.2.mcap"))
+    (PosixPath('/no/such/run.2.mcap'), 1)
+    """
+    stem, _, number = path.stem.rpartition(".")
+    first = path.with_name(f"{stem}{path.suffix}")
+    if stem and number.isdigit() and int(number) >= 2 and part_path(first, int(number)) == path and first.is_file():
+        return first, int(number)
+    return path, 1
 
 
 def logs_under(folder: Path) -> list[Path]:
@@ -61,7 +79,9 @@ def _about(path: Path) -> dict[str, Any]:
 def index_one(path: str | Path) -> dict[str, Any]:
     """One log's row (its `error` says why a figure is missing)."""
     path = Path(path)
-    row: dict[str, Any] = {name: None for name, _ in COLUMNS} | {"path": str(path), "error": ""}
+    first, part = part_of(path)
+    row: dict[str, Any] = {name: None for name, _ in COLUMNS} | {"path": str(path), "first_part": str(first),
+                                                                  "part": part, "error": ""}
     try:
         row["bytes"] = path.stat().st_size
         row |= log_row(analyse(path))

@@ -110,9 +110,12 @@ def run_case(case: Case, keep_log: bool = False) -> CaseResult:
                 figures.error = str(e)
             planned = True
             if not case.plan_only:
+                # The log names the sweep and the case, not the temporary file the worker drove.
+                session = ("sweep", ["rover-planner", "sweep", case.sweep, f"case {case.case_id}:", case.mission,
+                                     case.algorithm])
                 analysis = drive_figures(figures, mission, path, known,
                                          DriveOptions(timeout_s=case.timeout_s,
-                                                      sitl_args=sitl_args(case)), log_path)
+                                                      sitl_args=sitl_args(case)), log_path, session=session)
                 flat = log_row(analysis)
                 row |= {k: flat[k] for k in _FROM_LOG}
                 driven = True

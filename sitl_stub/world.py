@@ -42,6 +42,14 @@ class World:
         return _scan(self.blocked, self.resolution, x, y, heading, range_m, np.asarray(angles, dtype=np.float64))
 
 
+def warm_up() -> None:
+    """Load the compiled kernels (from numba's cache, or compile them): a simulator forked after this starts
+    without that cost."""
+    w = World(np.zeros((2, 2), dtype=bool), 1.0)
+    w.collides(1.0, 1.0, 0.3)
+    w.scan(1.0, 1.0, 0.0, 1.0, np.zeros(1))
+
+
 # Compiled: the simulator checks the footprint every quarter cell of every step and casts 72 rays
 # ten times a second, which in numpy took a third of its step time.
 @njit(cache=True)

@@ -69,3 +69,45 @@ def test_sitl_unusable_log_is_one_line_exit_2(tmp_path, name, reason):
     r = subprocess.run([sys.executable, "-m", "sitl_stub", "--mission", str(MISSIONS / "paper_setup1.yaml"),
                         "--log", str(tmp_path / name), "--duration", "1"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and reason in r.stderr
+
+
+FORKED = """
+import json, os, sys
+from pathlib import Path
+from pymavlink import mavutil
+from rover_planner.operations.sitl_process import SitlProcess, fork_simulators
+
+fork_simulators()
+out = {}
+for run in range(2):  # the first starts the forkserver; the second is forked from it loaded
+    sim = SitlProcess(Path(sys.argv[1]), 1.0)
+    sim.wait_ready()
+    gcs = mavutil.mavlink_connection(sim.url, source_system=255, dialect="ardupilotmega")
+    gcs.mav.heartbeat_send(6, 8, 0, 0, 0)  # the simulator answers the peer that spoke first
+    hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=30)
+    out[f"heartbeat{run}"] = None if hb is None else hb.get_srcSystem()
+    gcs.close()
+    pid = sim.proc.pid
+    sim.stop()
+    out[f"code{run}"] = sim.exited()
+    out[f"gone{run}"] = not os.path.exists(f"/proc/{pid}") or open(f"/proc/{pid}/stat").read().split()[2] == "Z"
+bad = SitlProcess(Path(sys.argv[1]), 1.0, ["--frame", "boat"])
+bad.wait_ready()
+bad.proc.wait(timeout=30)
+out["bad"] = [bad.exited(), bad.error()]
+print(json.dumps(out))
+"""
+
+
+def test_a_forked_simulator_behaves_as_the_program_started_afresh():
+    # Sweep workers fork their simulators from a forkserver that has the program loaded: it must behave as
+    # `python -m sitl_stub` does (it answers, stops on SIGTERM with 0, exits 2 with its one-line error).
+    import json
+
+    r = subprocess.run([sys.executable, "-c", FORKED, str(MISSIONS / "paper_setup1.yaml")], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out == {"heartbeat0": 1, "code0": 0, "gone0": True, "heartbeat1": 1, "code1": 0, "gone1": True,
+                   "bad": [2, "rover-sitl: error: argument --frame: invalid choice: 'boat' (choose from 'skid', "
+                           "'ackermann') (see rover-sitl --help)"]}

@@ -250,3 +250,17 @@ def test_a_log_that_cannot_be_read_is_a_row_with_its_error(tmp_path):
     assert row["path"].endswith("deep/bad.mcap") and "not an MCAP file" in row["error"] and row["sim_s"] is None
     bad = _cli("logs", "index", str(tmp_path / "logs"), "--out", str(tmp_path / "i.csv"), timeout=60)
     assert bad.returncode == 2 and "must name a .parquet file" in bad.stderr
+
+
+def test_a_worker_past_the_stall_bound_is_stopped_and_what_it_held_is_a_row_with_that_error(tmp_path):
+    from rover_planner.operations.sweep_executor import PoolExecutor
+
+    # A thousand plans of the outdoor site's 400x300 cells per case, tens of seconds: far past the bound (the
+    # longest timeout_s, 1 s, plus a 1 s margin), as a hung worker would be. Leaving the pool must not wait
+    # for it either.
+    spec = tmp_path / "long-spec.yaml"
+    spec.write_text(f"name: long\nmissions: [{MISSIONS / 'outdoor_site.yaml'}]\nalgorithms: [astar, amended]\n"
+                    "plan_only: true\nrepeats: 1000\ntimeout_s: 1\n")
+    rows = [r.row for r in PoolExecutor(1, stall_margin_s=1.0).run(load_spec(spec).cases, keep_logs=False)]
+    assert sorted(r["algorithm"] for r in rows) == ["amended", "astar"]
+    assert [r["error"] for r in rows] == ["no result from a worker within 2 s"] * 2

@@ -1,5 +1,11 @@
 """The bundled simulator as a child process on a free loopback port, for `run` without `--connect`.
 
+By default each simulator is a fresh `python -m sitl_stub`, which spends about half a second of CPU on
+its imports and compiled kernels before it listens. A process that starts many (a sweep worker) calls
+`fork_simulators()` once: from then on each simulator is forked from a forkserver (multiprocessing's)
+that has loaded the program once (`sitl_stub.forkserver_preload`), and starts in milliseconds. Either
+way it is the same program with the same arguments, environment and exit code; only its start differs.
+
 Example:
     >>> 0 < free_udp_port() < 65536
     True
@@ -7,16 +13,81 @@ Example:
 
 from __future__ import annotations
 
+import multiprocessing
 import os
+import runpy
 import select
 import signal
 import socket
 import subprocess
 import sys
 import time
+from multiprocessing.connection import Connection
 from pathlib import Path
+from typing import IO, Any
 
 from rover_planner.mavlink.signing import ENV_KEY
+
+PRELOAD = "sitl_stub.forkserver_preload"  # by name: rover_planner never imports the simulator's code
+_forkserver: Any = None  # the multiprocessing context simulators are forked from, once fork_simulators() ran
+
+
+def fork_simulators() -> None:
+    """Start this process's simulators from now on by forking them from a forkserver that has the program
+    loaded (started at the first simulator; it lives as long as this process)."""
+    global _forkserver
+    if _forkserver is None:
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload([PRELOAD])
+        _forkserver = ctx
+
+
+def _simulator_main(argv: list[str], env: dict[str, str], cwd: str, out: Connection, err: Connection) -> None:
+    """A forked simulator: `python -m sitl_stub ARGV` run in the forkserver's child, with our environment and
+    folder, its stdout and stderr the pipes `out` and `err`."""
+    os.dup2(out.fileno(), 1)
+    os.dup2(err.fileno(), 2)
+    out.close()
+    err.close()
+    os.chdir(cwd)
+    os.environ.clear()
+    os.environ.update(env)
+    sys.argv = ["rover-sitl", *argv]
+    runpy.run_module("sitl_stub", run_name="__main__", alter_sys=True)  # its SystemExit is the exit code
+
+
+class _ForkedSimulator:
+    """The part of subprocess.Popen SitlProcess uses, for a simulator forked from the forkserver."""
+
+    def __init__(self, argv: list[str], env: dict[str, str]) -> None:
+        pipes = [_forkserver.Pipe(duplex=False) for _ in range(2)]
+        self._process = _forkserver.Process(target=_simulator_main, args=(argv, env, os.getcwd(), pipes[0][1],
+                                                                          pipes[1][1]), name="rover-sitl")
+        self._process.start()
+        self.pid = self._process.pid
+        streams: list[IO[str]] = []
+        for read, write in pipes:
+            write.close()
+            streams.append(os.fdopen(os.dup(read.fileno()), "r"))
+            read.close()
+        self.stdout, self.stderr = streams
+
+    def poll(self) -> int | None:
+        return self._process.exitcode
+
+    def send_signal(self, sig: int) -> None:
+        if self._process.exitcode is None:
+            os.kill(self.pid, sig)
+
+    def wait(self, timeout: float | None = None) -> int:
+        self._process.join(timeout)
+        code = self._process.exitcode
+        if code is None:
+            raise subprocess.TimeoutExpired("rover-sitl", timeout or 0.0)
+        return int(code)
+
+    def kill(self) -> None:
+        self.send_signal(signal.SIGKILL)
 
 
 def free_udp_port() -> int:
@@ -38,11 +109,14 @@ class SitlProcess:
         env = {k: v for k, v in os.environ.items() if k != ENV_KEY}
         if signing_key is not None:
             env[ENV_KEY] = signing_key.hex()
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "sitl_stub", "--mission", str(mission), "--connect",
-             f"udpin:127.0.0.1:{self.port}", *(["--lockstep"] if speedup is None else ["--speedup", f"{speedup:g}"]),
-             *(extra or [])],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        argv = ["--mission", str(mission), "--connect", f"udpin:127.0.0.1:{self.port}",
+                *(["--lockstep"] if speedup is None else ["--speedup", f"{speedup:g}"]), *(extra or [])]
+        self.proc: subprocess.Popen[str] | _ForkedSimulator
+        if _forkserver is not None:
+            self.proc = _ForkedSimulator(argv, env)
+        else:
+            self.proc = subprocess.Popen([sys.executable, "-m", "sitl_stub", *argv], stdout=subprocess.PIPE,
+                                         stderr=subprocess.PIPE, text=True, env=env)
 
     def wait_ready(self, timeout_s: float = 15.0) -> None:
         """Wait (at most `timeout_s`) until the simulator says it has bound its port, so that nothing we

@@ -5,7 +5,8 @@ rows, so workers need no access to the results folder (a Ray node writes nothing
 that dies, or a task Ray loses, is that case's error row.
 
 Each worker loads the compiled planner core once (`warm_up`) and starts one simulator per case on a free
-loopback port of its own machine, so cases never share a socket.
+loopback port of its own machine, so cases never share a socket; forked from a forkserver that has the
+simulator loaded (`fork_simulators`), so that a case does not pay half a second of CPU for its start.
 
 Example:
     >>> PoolExecutor(2).describe()
@@ -33,9 +34,11 @@ class Executor(Protocol):
 
 
 def _worker_start() -> None:
+    from rover_planner.operations.sitl_process import fork_simulators
     from rover_planner.planning.planner import warm_up
 
     warm_up()
+    fork_simulators()  # a worker starts a simulator per case: forked, each starts in milliseconds
 
 
 def _checked(case: Case, keep_log: bool) -> CaseResult:
@@ -45,11 +48,28 @@ def _checked(case: Case, keep_log: bool) -> CaseResult:
     return result
 
 
-class PoolExecutor:
-    """`workers` local processes (spawned, so a worker starts clean of the parent's threads and sockets)."""
+STALL_MARGIN_S = 300.0
 
-    def __init__(self, workers: int | None = None) -> None:
+
+def stall_bound_s(cases: Sequence[Case], margin_s: float) -> float:
+    """How long a sweep waits with nothing finished before it records what is left as failed. A case bounds
+    its own waits (its drive's timeout_s, the simulator's start), a hung worker or a cluster that stops
+    answering does not: the longest case's timeout, plus `margin_s` for its planning and its log."""
+    return max(c.timeout_s for c in cases) + margin_s
+
+
+class PoolExecutor:
+    """`workers` local processes (spawned, so a worker starts clean of the parent's threads and sockets).
+
+    Parameters:
+        workers (int | None, default None): how many; None: the CPU count.
+        stall_margin_s (float, default STALL_MARGIN_S): past the longest case's timeout_s plus this with no case
+            finished, the workers are stopped and every case not finished is a row with that error.
+    """
+
+    def __init__(self, workers: int | None = None, stall_margin_s: float = STALL_MARGIN_S) -> None:
         self.workers = workers or os.cpu_count() or 1
+        self.stall_margin_s = stall_margin_s
 
     def describe(self) -> str:
         return f"{self.workers} local worker process{'es' if self.workers != 1 else ''}"
@@ -58,6 +78,7 @@ class PoolExecutor:
         if not cases:
             return
         ctx = multiprocessing.get_context("spawn")
+        stall_s = stall_bound_s(cases, self.stall_margin_s)
         with ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_worker_start) as pool:
             todo = list(cases)
             running: dict[Future[CaseResult], Case] = {}
@@ -67,7 +88,13 @@ class PoolExecutor:
                     while todo and len(running) < 2 * self.workers:
                         case = todo.pop(0)
                         running[pool.submit(_checked, case, keep_logs)] = case
-                    finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                    finished, _ = wait(running, timeout=stall_s, return_when=FIRST_COMPLETED)
+                    if not finished:
+                        _stop_workers(pool)
+                        for case in [*running.values(), *todo]:
+                            yield CaseResult(failed_row(case, f"no result from a worker within {stall_s:.0f} s"))
+                        running.clear()
+                        return
                     for future in finished:
                         case = running.pop(future)
                         try:
@@ -79,7 +106,16 @@ class PoolExecutor:
                     future.cancel()
 
 
-STALL_MARGIN_S = 300.0
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Kill the pool's worker processes (ours: it started them), so that leaving the pool does not wait on a
+    hung one. ProcessPoolExecutor.terminate_workers does it from Python 3.14; before, its process table."""
+    terminate = getattr(pool, "terminate_workers", None)
+    if terminate is not None:
+        terminate()
+        return
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        process.kill()
+    pool.shutdown(wait=False, cancel_futures=True)
 
 
 class RayExecutor:
@@ -112,9 +148,7 @@ class RayExecutor:
         ray = self._ray()
         task = ray.remote(num_cpus=1, max_retries=0)(_ray_case)
         pending = {task.remote(case, keep_logs): case for case in cases}
-        # A case bounds its own waits (its drive's timeout_s, the simulator's start); a cluster that stops
-        # answering does not: past this with nothing finished, what is left is recorded as failed.
-        stall_s = max(c.timeout_s for c in cases) + STALL_MARGIN_S
+        stall_s = stall_bound_s(cases, STALL_MARGIN_S)
         try:
             while pending:
                 done, _ = ray.wait(list(pending), num_returns=1, timeout=stall_s)

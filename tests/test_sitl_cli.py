@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import socket
 import subprocess
@@ -111,3 +112,37 @@ def test_a_forked_simulator_behaves_as_the_program_started_afresh():
     assert out == {"heartbeat0": 1, "code0": 0, "gone0": True, "heartbeat1": 1, "code1": 0, "gone1": True,
                    "bad": [2, "rover-sitl: error: argument --frame: invalid choice: 'boat' (choose from 'skid', "
                            "'ackermann') (see rover-sitl --help)"]}
+
+
+ABANDONED = """
+import os, sys
+from pathlib import Path
+from rover_planner.operations.sitl_process import SitlProcess, fork_simulators
+
+fork_simulators()
+sim = SitlProcess(Path(sys.argv[1]), None)
+sim.wait_ready()
+print(sim.proc.pid, flush=True)
+os._exit(0)  # dies without stopping it, as a sweep worker killed for hanging does
+"""
+
+
+def _running(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def test_a_forked_simulator_stops_when_the_process_that_started_it_dies():
+    r = subprocess.run([sys.executable, "-c", ABANDONED, str(MISSIONS / "paper_setup1.yaml")], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    pid = int(r.stdout.strip().splitlines()[-1])
+    deadline = time.monotonic() + 30.0
+    while _running(pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    if _running(pid):  # ours: started by the script this test ran
+        os.kill(pid, signal.SIGKILL)
+        pytest.fail(f"the simulator {pid} outlived the process that started it")

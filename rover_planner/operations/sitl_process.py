@@ -5,6 +5,8 @@ its imports and compiled kernels before it listens. A process that starts many (
 `fork_simulators()` once: from then on each simulator is forked from a forkserver (multiprocessing's)
 that has loaded the program once (`sitl_stub.forkserver_preload`), and starts in milliseconds. Either
 way it is the same program with the same arguments, environment and exit code; only its start differs.
+A forked simulator is the forkserver's child, not its starter's, so it holds a lifeline pipe to its starter
+and stops (as on SIGTERM) when that closes: a worker killed mid-drive leaves no simulator behind.
 
 Example:
     >>> 0 < free_udp_port() < 65536
@@ -13,6 +15,7 @@ Example:
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import runpy
@@ -21,6 +24,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from multiprocessing.connection import Connection
 from pathlib import Path
@@ -38,13 +42,26 @@ def fork_simulators() -> None:
     global _forkserver
     if _forkserver is None:
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload([PRELOAD])
+        # "__main__" too: a forked child runs its starter's main module again (as spawn does) unless the
+        # forkserver already has it, which for a console script would be the planner's own imports, each time.
+        ctx.set_forkserver_preload(["__main__", PRELOAD])
         _forkserver = ctx
 
 
-def _simulator_main(argv: list[str], env: dict[str, str], cwd: str, out: Connection, err: Connection) -> None:
+def _stop_when_closed(lifeline: Connection) -> None:
+    """SIGTERM to ourselves (the simulator stops as `stop()` would stop it) once the process that started us
+    has closed its end of `lifeline`, by stop() or by dying: a forked simulator is the forkserver's child,
+    not its starter's, so nothing else would stop it when a worker is killed."""
+    with contextlib.suppress(OSError):  # a closed end reads as EOF, or (after a fork) as an error: both mean gone
+        lifeline.poll(None)
+    os.kill(os.getpid(), signal.SIGTERM)
+
+
+def _simulator_main(argv: list[str], env: dict[str, str], cwd: str, out: Connection, err: Connection,
+                    lifeline: Connection) -> None:
     """A forked simulator: `python -m sitl_stub ARGV` run in the forkserver's child, with our environment and
-    folder, its stdout and stderr the pipes `out` and `err`."""
+    folder, its stdout and stderr the pipes `out` and `err`, stopped when `lifeline` closes."""
+    threading.Thread(target=_stop_when_closed, args=(lifeline,), name="lifeline", daemon=True).start()
     os.dup2(out.fileno(), 1)
     os.dup2(err.fileno(), 2)
     out.close()
@@ -61,9 +78,11 @@ class _ForkedSimulator:
 
     def __init__(self, argv: list[str], env: dict[str, str]) -> None:
         pipes = [_forkserver.Pipe(duplex=False) for _ in range(2)]
+        lifeline, self._lifeline = _forkserver.Pipe(duplex=False)  # we keep the end it waits on the close of
         self._process = _forkserver.Process(target=_simulator_main, args=(argv, env, os.getcwd(), pipes[0][1],
-                                                                          pipes[1][1]), name="rover-sitl")
+                                                                          pipes[1][1], lifeline), name="rover-sitl")
         self._process.start()
+        lifeline.close()
         self.pid = self._process.pid
         streams: list[IO[str]] = []
         for read, write in pipes:

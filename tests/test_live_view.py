@@ -333,3 +333,25 @@ def test_layout_names_only_topics_a_run_publishes(tmp_path: Path) -> None:
     from pymavlink.dialects.v20 import ardupilotmega as mavlink_dialect
 
     assert all(hasattr(mavlink_dialect, f"MAVLink_{name.lower()}_message") for name in mavlink), mavlink
+
+
+def test_the_live_view_thins_streams_to_each_sources_latest_but_sends_every_event() -> None:
+    from rover_planner.telemetry.live_view import LiveView
+
+    view = LiveView("127.0.0.1", 0)
+    view.declare("/mavlink/ATTITUDE", "ardupilotmega.ATTITUDE", b"{}")
+    view.declare(EVENTS_TOPIC, "rover_planner.PlannerEvent", b"{}")
+    view._stopping.set()  # the sending thread ends: what is published below goes in the sends made here
+    view._worker.join(timeout=10)
+    for i in range(500):
+        view.publish("/mavlink/ATTITUDE", b'{"time_boot_ms": %d}' % i, i, source=(1, 1))
+        view.publish("/mavlink/ATTITUDE", b'{"time_boot_ms": %d}' % i, i, source=(2, 1))  # another vehicle's
+        view.publish(EVENTS_TOPIC, b'{"kind": "plan"}', i)
+    view._send_queued()
+    assert (view.forwarded, view.thinned, view.dropped) == (502, 998, 0)  # each vehicle's latest, every event
+    assert list(view._latched["/mavlink/ATTITUDE"]) == [(b'{"time_boot_ms": 499}', 499)]
+    for i in range(10):  # a replay waiting for the queue: nothing thinned
+        view.publish("/mavlink/ATTITUDE", b'{"time_boot_ms": %d}' % i, i, source=(1, 1), wait=True)
+    view._send_queued()
+    view._server.stop()
+    assert (view.forwarded, view.thinned) == (512, 998)

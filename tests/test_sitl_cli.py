@@ -146,3 +146,30 @@ def test_a_forked_simulator_stops_when_the_process_that_started_it_dies():
     if _running(pid):  # ours: started by the script this test ran
         os.kill(pid, signal.SIGKILL)
         pytest.fail(f"the simulator {pid} outlived the process that started it")
+
+
+STARTER = """
+import os, sys
+with open(sys.argv[2], "a") as f:  # each time this module runs: as the starter, or again in a child
+    f.write(f"{os.getpid()}\\n")
+if __name__ == "__main__":
+    from pathlib import Path
+    from rover_planner.operations.sitl_process import SitlProcess, fork_simulators
+    fork_simulators()
+    for _ in range(3):
+        sim = SitlProcess(Path(sys.argv[1]), 1.0)
+        sim.wait_ready()
+        sim.stop()
+        print(sim.exited())
+"""
+
+
+def test_a_forked_simulator_does_not_run_its_starters_main_module_again(tmp_path):
+    # multiprocessing would have each child run the starter's main file again (a Ray worker's imports Ray).
+    script, runs = tmp_path / "starter.py", tmp_path / "runs.txt"
+    script.write_text(STARTER)
+    r = subprocess.run([sys.executable, str(script), str(MISSIONS / "paper_setup1.yaml"), str(runs)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["0", "0", "0"]
+    assert len(runs.read_text().split()) == 1

@@ -8,8 +8,10 @@ real Parquet files. Nothing asserts how fast anything ran.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -252,15 +254,33 @@ def test_a_log_that_cannot_be_read_is_a_row_with_its_error(tmp_path):
     assert bad.returncode == 2 and "must name a .parquet file" in bad.stderr
 
 
-def test_a_worker_past_the_stall_bound_is_stopped_and_what_it_held_is_a_row_with_that_error(tmp_path):
+def _live_workers() -> set[int]:
+    """This process's children that are multiprocessing's spawned workers and have not exited."""
+    out = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            spawned = b"spawn_main" in (stat.parent / "cmdline").read_bytes()
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+        if int(fields[1]) == os.getpid() and fields[0] != "Z" and spawned:
+            out.add(int(stat.parent.name))
+    return out
+
+
+def test_a_worker_past_the_stall_bound_is_killed_and_what_it_held_is_a_row_with_that_error(tmp_path):
     from rover_planner.operations.sweep_executor import PoolExecutor
 
-    # A thousand plans of the outdoor site's 400x300 cells per case, tens of seconds: far past the bound (the
-    # longest timeout_s, 1 s, plus a 1 s margin), as a hung worker would be. Leaving the pool must not wait
-    # for it either.
+    # A thousand plans of the outdoor site's 400x300 cells per case, tens of seconds: far past a 2 s bound, as a
+    # hung worker would be. The worker must be gone after, not left planning.
     spec = tmp_path / "long-spec.yaml"
     spec.write_text(f"name: long\nmissions: [{MISSIONS / 'outdoor_site.yaml'}]\nalgorithms: [astar, amended]\n"
                     "plan_only: true\nrepeats: 1000\ntimeout_s: 1\n")
-    rows = [r.row for r in PoolExecutor(1, stall_margin_s=1.0).run(load_spec(spec).cases, keep_logs=False)]
+    before = _live_workers()
+    rows = [r.row for r in PoolExecutor(1, stall_s=2.0).run(load_spec(spec).cases, keep_logs=False)]
     assert sorted(r["algorithm"] for r in rows) == ["amended", "astar"]
     assert [r["error"] for r in rows] == ["no result from a worker within 2 s"] * 2
+    deadline = time.monotonic() + 30.0  # killed: gone as soon as they are reaped
+    while _live_workers() - before and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _live_workers() - before

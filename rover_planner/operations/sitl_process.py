@@ -26,6 +26,8 @@ import subprocess
 import sys
 import threading
 import time
+import types
+from collections.abc import Iterator
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import IO, Any
@@ -42,9 +44,7 @@ def fork_simulators() -> None:
     global _forkserver
     if _forkserver is None:
         ctx = multiprocessing.get_context("forkserver")
-        # "__main__" too: a forked child runs its starter's main module again (as spawn does) unless the
-        # forkserver already has it, which for a console script would be the planner's own imports, each time.
-        ctx.set_forkserver_preload(["__main__", PRELOAD])
+        ctx.set_forkserver_preload([PRELOAD])
         _forkserver = ctx
 
 
@@ -73,6 +73,19 @@ def _simulator_main(argv: list[str], env: dict[str, str], cwd: str, out: Connect
     runpy.run_module("sitl_stub", run_name="__main__", alter_sys=True)  # its SystemExit is the exit code
 
 
+@contextlib.contextmanager
+def _no_main_module() -> Iterator[None]:
+    """multiprocessing prepares a child to run its starter's main module again (as spawn does: a Ray worker's
+    imports Ray, a script without a __main__ guard fails); a simulator needs nothing of it, so for as long as
+    a child is being started the main module is an empty one."""
+    main = sys.modules["__main__"]
+    sys.modules["__main__"] = types.ModuleType("__main__")
+    try:
+        yield
+    finally:
+        sys.modules["__main__"] = main
+
+
 class _ForkedSimulator:
     """The part of subprocess.Popen SitlProcess uses, for a simulator forked from the forkserver."""
 
@@ -81,7 +94,8 @@ class _ForkedSimulator:
         lifeline, self._lifeline = _forkserver.Pipe(duplex=False)  # we keep the end it waits on the close of
         self._process = _forkserver.Process(target=_simulator_main, args=(argv, env, os.getcwd(), pipes[0][1],
                                                                           pipes[1][1], lifeline), name="rover-sitl")
-        self._process.start()
+        with _no_main_module():
+            self._process.start()
         lifeline.close()
         self.pid = self._process.pid
         streams: list[IO[str]] = []
@@ -95,8 +109,11 @@ class _ForkedSimulator:
         return self._process.exitcode
 
     def send_signal(self, sig: int) -> None:
+        # The forkserver reaps our simulator and tells its exit code a moment later: in between the pid is gone
+        # though the code is not known yet (as Popen.send_signal, a process already gone is no error).
         if self._process.exitcode is None:
-            os.kill(self.pid, sig)
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(self.pid, sig)
 
     def wait(self, timeout: float | None = None) -> int:
         self._process.join(timeout)

@@ -25,6 +25,7 @@ from typing import Any, Protocol
 from rover_planner.common.errors import RoverPlannerError
 from rover_planner.operations.sweep_case import CaseResult, failed_row, run_case
 from rover_planner.operations.sweep_spec import Case
+from rover_planner.planning.settings import PlannerSettings
 
 
 class Executor(Protocol):
@@ -48,14 +49,16 @@ def _checked(case: Case, keep_log: bool) -> CaseResult:
     return result
 
 
-STALL_MARGIN_S = 300.0
+STALL_MARGIN_S = 300.0  # a case's simulator start, its log's analysis, and what a busy machine adds
 
 
-def stall_bound_s(cases: Sequence[Case], margin_s: float) -> float:
+def stall_bound_s(cases: Sequence[Case], margin_s: float = STALL_MARGIN_S) -> float:
     """How long a sweep waits with nothing finished before it records what is left as failed. A case bounds
-    its own waits (its drive's timeout_s, the simulator's start), a hung worker or a cluster that stops
-    answering does not: the longest case's timeout, plus `margin_s` for its planning and its log."""
-    return max(c.timeout_s for c in cases) + margin_s
+    its own waits (its drive's timeout_s, the simulator's start, each plan's max_planning_time_s), a hung
+    worker or a cluster that stops answering does not: the longest case's drive and `repeats` plans at the
+    planner's default limit, plus `margin_s`."""
+    plan_s = PlannerSettings().max_planning_time_s
+    return max(c.timeout_s + c.repeats * plan_s for c in cases) + margin_s
 
 
 class PoolExecutor:
@@ -63,13 +66,13 @@ class PoolExecutor:
 
     Parameters:
         workers (int | None, default None): how many; None: the CPU count.
-        stall_margin_s (float, default STALL_MARGIN_S): past the longest case's timeout_s plus this with no case
-            finished, the workers are stopped and every case not finished is a row with that error.
+        stall_s (float | None, default None): with no case finished for this long, the workers are killed and
+            every case not finished is a row with that error; None: `stall_bound_s` of the cases.
     """
 
-    def __init__(self, workers: int | None = None, stall_margin_s: float = STALL_MARGIN_S) -> None:
+    def __init__(self, workers: int | None = None, stall_s: float | None = None) -> None:
         self.workers = workers or os.cpu_count() or 1
-        self.stall_margin_s = stall_margin_s
+        self.stall_s = stall_s
 
     def describe(self) -> str:
         return f"{self.workers} local worker process{'es' if self.workers != 1 else ''}"
@@ -78,7 +81,7 @@ class PoolExecutor:
         if not cases:
             return
         ctx = multiprocessing.get_context("spawn")
-        stall_s = stall_bound_s(cases, self.stall_margin_s)
+        stall_s = self.stall_s if self.stall_s is not None else stall_bound_s(cases)
         with ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_worker_start) as pool:
             todo = list(cases)
             running: dict[Future[CaseResult], Case] = {}
@@ -108,10 +111,10 @@ class PoolExecutor:
 
 def _stop_workers(pool: ProcessPoolExecutor) -> None:
     """Kill the pool's worker processes (ours: it started them), so that leaving the pool does not wait on a
-    hung one. ProcessPoolExecutor.terminate_workers does it from Python 3.14; before, its process table."""
-    terminate = getattr(pool, "terminate_workers", None)
-    if terminate is not None:
-        terminate()
+    hung one. ProcessPoolExecutor.kill_workers does it from Python 3.14; before, its process table."""
+    kill = getattr(pool, "kill_workers", None)
+    if kill is not None:
+        kill()
         return
     for process in list((getattr(pool, "_processes", None) or {}).values()):
         process.kill()
@@ -148,7 +151,7 @@ class RayExecutor:
         ray = self._ray()
         task = ray.remote(num_cpus=1, max_retries=0)(_ray_case)
         pending = {task.remote(case, keep_logs): case for case in cases}
-        stall_s = stall_bound_s(cases, STALL_MARGIN_S)
+        stall_s = stall_bound_s(cases)
         try:
             while pending:
                 done, _ = ray.wait(list(pending), num_returns=1, timeout=stall_s)

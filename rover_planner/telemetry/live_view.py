@@ -14,9 +14,11 @@ SEND_EVERY_S, and the SDK keeps at most `message_backlog_size` messages per clie
 the oldest for a client that reads too slowly.
 
 Streams are thinned to what a viewer can draw: a telemetry topic's message replaces the one
-before it that is not sent yet (`thinned` counts those never sent), so a stream reaches a viewer
-at most 1 / SEND_EVERY_S times a second however fast the run goes (a lock-stepped run is 20-200x
-real time; a real vehicle's 10-50 Hz streams are not thinned), and it takes no room in the queue.
+before it from the same source (a MAVLink system and component) that is not sent yet (`thinned`
+counts those never sent), so a stream reaches a viewer at most 1 / SEND_EVERY_S times a second
+per source however fast the run goes (a lock-stepped run is 20-200x real time; a real vehicle's
+streams up to about 25 Hz are not thinned, at 50 Hz the odd one is), and it takes no room in the
+queue. A replay that waits for the queue (`wait`) is not thinned.
 Topics where each message is an event (EVENT_TOPICS, EVENT_MESSAGES: plans, routes, the map,
 status texts, commands, the mission and parameter protocols) always go whole. On two cores that
 is what keeps a viewer from slowing the run: every message handed to the SDK costs the run's
@@ -119,12 +121,12 @@ class LiveView:
         except RuntimeError as e:
             raise InputError("--live", None, f"{host}:{port}", str(e).removeprefix("FoxgloveError: ")) from None
         self.host, self.port = host, self._server.port
-        self.forwarded = 0  # messages handed to the SDK (latched ones sent again not counted)
+        self.forwarded = 0  # messages sent to whoever subscribed to them (latched ones sent again not counted)
         self.dropped = 0  # messages the queue had no room for: lost to the live view, never to the log
         self._channels: dict[str, Any] = {}
         self._topics: dict[int, str] = {}  # SDK channel id -> topic, for subscriptions
         self._streams: set[str] = set()
-        self._latest: dict[str, tuple[bytes, int]] = {}  # per stream, its message not sent yet
+        self._latest: dict[tuple[str, Any], tuple[bytes, int]] = {}  # per stream and source: not sent yet
         self._stream_messages = 0  # published on streams; those not forwarded were thinned
         self._streams_forwarded = 0
         self._latched: dict[str, deque[tuple[bytes, int]]] = {}
@@ -153,12 +155,13 @@ class LiveView:
         # Its BaseChannel: log() without the wrapper's type dispatch, a quarter of the cost (our data is bytes).
         self._channels[topic] = channel.base
 
-    def publish(self, topic: str, data: bytes, t_ns: int, *, wait: bool = False) -> None:
-        """Queue one JSON message on a declared topic, stamped `t_ns` (ns since the epoch). Never blocks
-        unless `wait` (for a replay, which has no run to hold up): a full queue drops it and counts it."""
-        if topic in self._streams:
+    def publish(self, topic: str, data: bytes, t_ns: int, *, source: Any = None, wait: bool = False) -> None:
+        """Queue one JSON message on a declared topic, stamped `t_ns` (ns since the epoch), from `source` (what
+        a stream is thinned per: a MAVLink message's (system, component)). Never blocks unless `wait` (for a
+        replay, which has no run to hold up; nothing is thinned then): a full queue drops it and counts it."""
+        if topic in self._streams and not wait:
             self._stream_messages += 1
-            self._latest[topic] = (data, t_ns)
+            self._latest[(topic, source)] = (data, t_ns)
             return
         while wait and len(self._queue) >= self._size and self._worker.is_alive():
             time.sleep(SEND_EVERY_S)
@@ -188,7 +191,7 @@ class LiveView:
         # A new dict for publish, this one for us: a message published into it after this (publish had fetched
         # it before) is not sent, only counted thinned, and its stream's next message replaces it.
         latest, self._latest = self._latest, {}
-        for topic, (data, t_ns) in list(latest.items()):
+        for (topic, _), (data, t_ns) in list(latest.items()):
             self._send(topic, data, t_ns)
             self._streams_forwarded += 1
 

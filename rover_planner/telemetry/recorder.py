@@ -236,7 +236,7 @@ class Recorder:
             self._writer.add_message(decoded, t, data, t, seq)
             self.messages += 2
             if self.live is not None:
-                self.live.publish(f"/mavlink/{m.get_type()}", data, t)
+                self.live.publish(f"/mavlink/{m.get_type()}", data, t, source=(m.get_srcSystem(), m.get_srcComponent()))
             if m.get_msgId() == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION and not self._autopilot_version:
                 self._autopilot_version = True
                 self._add_metadata("autopilot_version", {

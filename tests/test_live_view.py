@@ -349,7 +349,8 @@ def test_the_live_view_thins_streams_to_each_sources_latest_but_sends_every_even
         view.publish(EVENTS_TOPIC, b'{"kind": "plan"}', i)
     view._send_queued()
     assert (view.forwarded, view.thinned, view.dropped) == (502, 998, 0)  # each vehicle's latest, every event
-    assert list(view._latched["/mavlink/ATTITUDE"]) == [(b'{"time_boot_ms": 499}', 499)]
+    assert {source: list(kept) for source, kept in view._latched["/mavlink/ATTITUDE"].items()} == {
+        (1, 1): [(b'{"time_boot_ms": 499}', 499)], (2, 1): [(b'{"time_boot_ms": 499}', 499)]}  # for late viewers
     for i in range(10):  # a replay waiting for the queue: nothing thinned
         view.publish("/mavlink/ATTITUDE", b'{"time_boot_ms": %d}' % i, i, source=(1, 1), wait=True)
     view._send_queued()

@@ -24,8 +24,9 @@ status texts, commands, the mission and parameter protocols) always go whole. On
 is what keeps a viewer from slowing the run: every message handed to the SDK costs the run's
 process microseconds, and the viewer's own process the CPU the run and the simulator share.
 
-Latching, as foxglove_bridge does for transient-local topics: every topic's last message, and
-every route (`/route`, `/route/geojson`, up to ROUTES_KEPT), is kept and sent again when a
+Latching, as foxglove_bridge does for transient-local topics: every topic's last message (a
+stream's per source: each vehicle's), and every route (`/route`, `/route/geojson`, up to
+ROUTES_KEPT), is kept and sent again when a
 client subscribes (and once more RESEND_AGAIN_S later), so a viewer that connects late sees
 the map, the routes and the vehicle's state at once (and a MAVLink topic's first message,
 sent as it is advertised, before anyone could subscribe, still reaches the viewer). The SDK
@@ -129,7 +130,8 @@ class LiveView:
         self._latest: dict[tuple[str, Any], tuple[bytes, int]] = {}  # per stream and source: not sent yet
         self._stream_messages = 0  # published on streams; those not forwarded were thinned
         self._streams_forwarded = 0
-        self._latched: dict[str, deque[tuple[bytes, int]]] = {}
+        # Per topic, per source (a stream's: each vehicle's last), the messages kept for a late subscriber.
+        self._latched: dict[str, dict[Any, deque[tuple[bytes, int]]]] = {}
         self._size = queue_size
         self._queue: deque[tuple[str, bytes, int]] = deque()
         self._resend: deque[tuple[float, str]] = deque()  # (when, topic): kept messages due again
@@ -184,25 +186,27 @@ class LiveView:
         now = time.monotonic()
         while self._resend and self._resend[0][0] <= now:  # subscriptions: the topic's kept messages again
             topic = self._resend.popleft()[1]
-            for kept, t in self._latched.get(topic, ()):
-                self._channels[topic].log(kept, t)
+            for kept in self._latched.get(topic, {}).values():
+                for data, t in kept:
+                    self._channels[topic].log(data, t)
         while self._queue:
             self._send(*self._queue.popleft())
         # A new dict for publish, this one for us: a message published into it after this (publish had fetched
         # it before) is not sent, only counted thinned, and its stream's next message replaces it.
         latest, self._latest = self._latest, {}
-        for (topic, _), (data, t_ns) in list(latest.items()):
-            self._send(topic, data, t_ns)
+        for (topic, source), (data, t_ns) in list(latest.items()):
+            self._send(topic, data, t_ns, source)
             self._streams_forwarded += 1
 
-    def _send(self, topic: str, data: bytes, t_ns: int) -> None:
+    def _send(self, topic: str, data: bytes, t_ns: int, source: Any = None) -> None:
         channel = self._channels[topic]
         if channel.has_sinks():  # log() lets go of the GIL and so costs the run a thread switch: not for nobody
             channel.log(data, t_ns)
         self.forwarded += 1
-        if topic not in self._latched:
-            self._latched[topic] = deque(maxlen=KEPT.get(topic, 1))
-        self._latched[topic].append((data, t_ns))
+        kept = self._latched.setdefault(topic, {})
+        if source not in kept:
+            kept[source] = deque(maxlen=KEPT.get(topic, 1))
+        kept[source].append((data, t_ns))
 
     @property
     def thinned(self) -> int:

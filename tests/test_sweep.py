@@ -284,3 +284,22 @@ def test_a_worker_past_the_stall_bound_is_killed_and_what_it_held_is_a_row_with_
     while _live_workers() - before and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not _live_workers() - before
+
+
+def test_a_results_folder_holds_one_sweep_and_logs_index_says_what_it_found(tmp_path):
+    first, other = tmp_path / "first.yaml", tmp_path / "other.yaml"
+    body = f"missions: [{MISSIONS / 'paper_setup1.yaml'}]\nalgorithms: [astar]\nplan_only: true\n"
+    first.write_text(f"name: first\n{body}")
+    other.write_text(f"name: other\n{body}")
+    out = tmp_path / "out"
+    assert _cli("sweep", str(first), "--out", str(out), "--workers", "1").returncode == 0
+    r = _cli("sweep", str(other), "--out", str(out), "--workers", "1")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "holds the cases of sweep 'first', not 'other'" in r.stderr
+    kept = _cli("sweep", str(first), "--out", str(out), "--workers", "1", "--logs")  # resumed: nothing run again
+    assert kept.returncode == 0 and "the 1 already in" in kept.stderr, kept.stderr
+    (tmp_path / "empty").mkdir()
+    empty = _cli("logs", "index", str(tmp_path / "empty"), "--out", str(tmp_path / "e.parquet"))
+    assert empty.returncode == 0 and "no *.mcap logs in it" in empty.stderr and "indexed 0 logs" in empty.stderr
+    missing = _cli("logs", "index", str(tmp_path / "nowhere"), "--out", str(tmp_path / "m.parquet"))
+    assert missing.returncode == 2 and "nowhere: no such folder" in missing.stderr, missing.stderr

@@ -138,9 +138,13 @@ def cmd_logs_index(args: argparse.Namespace) -> int:
     rows = index_logs(args.logdir, args.out, args.workers)
     bad = [r for r in rows if r["error"]]
     for r in bad:
-        print(f"rover-planner: warning: {r['path']}: {r['error']}", file=sys.stderr)
-    print(f"indexed {len(rows)} logs ({len(bad)} unreadable) into {args.out} in {time.monotonic() - t0:.1f} s",
-          file=sys.stderr)
+        said = r["error"] if r["error"].startswith(r["path"]) else f"{r['path']}: {r['error']}"
+        print(f"rover-planner: warning: {said}", file=sys.stderr)
+    if not rows:
+        print(f"rover-planner: warning: {args.logdir}: no *.mcap logs in it or its subfolders: the table is empty",
+              file=sys.stderr)
+    print(f"indexed {len(rows)} log{'' if len(rows) == 1 else 's'} ({len(bad)} unreadable) into {args.out} in "
+          f"{time.monotonic() - t0:.1f} s", file=sys.stderr)
     return 0
 
 

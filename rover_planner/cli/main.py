@@ -173,7 +173,8 @@ def _sql_options(p: argparse.ArgumentParser) -> None:
 
 def _sweep_parsers(sub: Any) -> None:
     sw = sub.add_parser("sweep", help="run a sweep spec's cases on local processes or Ray; rows to Parquet "
-                                      "(`sweep report RESULTS` tabulates them)")
+                                      "(`sweep report RESULTS` tabulates them)",
+                        epilog="then: rover-planner sweep report RESULTS [--sql QUERY] (docs/sweep.md)")
     sw.add_argument("spec", metavar="SPEC.yaml", help="the sweep spec (docs/sweep.md)")
     sw.add_argument("--out", required=True, metavar="RESULTS", help="the results folder (resumed if it exists)")
     sw.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: the CPU count)")
@@ -230,8 +231,8 @@ def _link_options(p: argparse.ArgumentParser) -> None:
 def _live_option(p: argparse.ArgumentParser, what: str = "stream the run's topics to Foxglove as they are recorded"
                  ) -> None:
     p.add_argument("--live", type=live_address, nargs="?", const=(DEFAULT_HOST, DEFAULT_PORT), metavar="[HOST:]PORT",
-                   help=f"{what}: a Foxglove WebSocket server (default {DEFAULT_HOST}:{DEFAULT_PORT}; needs the "
-                        "live extra)")
+                   help=f"{what}: a Foxglove WebSocket server (default {DEFAULT_HOST}:{DEFAULT_PORT}; port 0: a "
+                        "free one, printed at the start; needs the live extra)")
 
 
 def _interrupt(*_: object) -> None:

@@ -54,6 +54,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     results = ResultsDir(args.out)
     if results.root.exists() and not results.root.is_dir():
         raise InputError(args.out, "--out", "", "is a file; name a folder for the results")
+    held = results.sweeps() - {spec.name}
+    if held:  # one folder, one sweep: its report and spec.yaml would say another's
+        raise InputError(args.out, "--out", "", f"holds the cases of sweep {', '.join(sorted(held))!r}, not "
+                         f"{spec.name!r}: name another folder (or give the spec that sweep's name)")
     todo = len(pending(spec, results, args.retry_failed))
     executor = RayExecutor(None if args.ray == "local" else args.ray) if args.ray else PoolExecutor(args.workers)
     print(f"rover-planner: sweep {spec.name}: {len(spec.cases)} cases, {len(spec.cases) - todo} already in "
@@ -65,6 +69,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         bar.close()
     print(f"rover-planner: ran {s.ran} cases in {s.wall_s:.1f} s ({s.per_minute:.1f} per minute), {s.failed} "
           f"failed, {s.skipped} skipped; rows in {Path(args.out) / 'cases'}", file=sys.stderr)
+    if args.logs and s.skipped:
+        print(f"rover-planner: --logs keeps the logs of the cases run now; the {s.skipped} already in {args.out} were "
+              "not run again (--retry-failed reruns the failed ones; a new --out all of them)", file=sys.stderr)
     return 0
 
 

@@ -21,7 +21,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from rover_planner.common.errors import InputError
+from rover_planner.common.errors import InputError, RoverPlannerError
 from rover_planner.operations.sweep_results import write_rows
 from rover_planner.telemetry.log_analysis import analyse
 from rover_planner.telemetry.log_table import COLUMNS as FIGURES
@@ -86,7 +86,9 @@ def index_one(path: str | Path) -> dict[str, Any]:
         row["bytes"] = path.stat().st_size
         row |= log_row(analyse(path))
         row |= _about(path)
-    except Exception as e:  # a damaged log is a row that says so
+    except RoverPlannerError as e:  # a damaged log is a row that says so, in our words
+        row["error"] = str(e).splitlines()[0]
+    except Exception as e:  # or in the library's, named
         row["error"] = f"{type(e).__name__}: {e}".splitlines()[0]
     return row
 
@@ -94,6 +96,8 @@ def index_one(path: str | Path) -> dict[str, Any]:
 def index_logs(folder: str | Path, out: str | Path, workers: int | None = None) -> list[dict[str, Any]]:
     """Index every log under `folder` into the Parquet file `out`; the rows, in name order."""
     folder = Path(folder)
+    if not folder.exists():
+        raise InputError(str(folder), None, "", "no such folder")
     if not folder.is_dir():
         raise InputError(str(folder), None, "", "not a folder of logs")
     if Path(out).suffix.lower() != ".parquet":

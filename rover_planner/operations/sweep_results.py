@@ -81,6 +81,14 @@ class ResultsDir:
             return set()
         return {p.stem for p in self.cases.glob("*.parquet")}
 
+    def sweeps(self) -> set[str]:
+        """The names of the sweeps whose cases are here (one, unless cases were added by hand)."""
+        if not self.done():
+            return set()
+        import pyarrow.parquet as pq
+
+        return set(pq.read_table(self.cases, columns=["sweep"]).column("sweep").to_pylist())
+
     def failed(self) -> set[str]:
         """The ids of the cases here whose row has an error."""
         if not self.done():

@@ -112,6 +112,7 @@ class LiveView:
 
         class Listener(ServerListener):  # the protocol's other callbacks: its defaults, which do nothing
             def on_subscribe(listener, client: Any, channel: Any) -> None:
+                self._viewers.add(client.id)
                 self._subscribed_to(channel.id)
 
         self._fox = foxglove
@@ -124,6 +125,7 @@ class LiveView:
         self.host, self.port = host, self._server.port
         self.forwarded = 0  # messages sent to whoever subscribed to them (latched ones sent again not counted)
         self.dropped = 0  # messages the queue had no room for: lost to the live view, never to the log
+        self._viewers: set[int] = set()  # the clients that subscribed to anything, ever
         self._channels: dict[str, Any] = {}
         self._topics: dict[int, str] = {}  # SDK channel id -> topic, for subscriptions
         self._streams: set[str] = set()
@@ -237,5 +239,6 @@ class LiveView:
 
     def summary(self) -> str:
         """One line for the command's end: where it was served, what it streamed and dropped."""
-        return (f"live view {self.url}: {self.forwarded} messages streamed, {self.thinned} thinned, "
-                f"{self.dropped} dropped")
+        viewers = len(self._viewers)
+        return (f"live view {self.url}: {viewers} viewer{'' if viewers == 1 else 's'}, {self.forwarded} messages "
+                f"streamed, {self.thinned} thinned, {self.dropped} dropped")

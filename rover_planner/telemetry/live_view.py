@@ -178,11 +178,14 @@ class LiveView:
         while not self._stopping.wait(SEND_EVERY_S):
             self._send_queued()
         self._send_queued()
-        # Closing: a viewer that subscribed a moment ago still gets the kept messages due to it.
-        until = time.monotonic() + RESEND_AGAIN_S + SEND_EVERY_S
-        while self._resend and time.monotonic() < until:
-            time.sleep(SEND_EVERY_S)
-            self._send_queued()
+        # Closing: a viewer that subscribed a moment ago still gets the kept messages due to it, now and once
+        # more a send later, rather than the run waiting up to RESEND_AGAIN_S for the copy due then.
+        if self._resend:
+            topics = list(dict.fromkeys(topic for _, topic in self._resend))
+            for _ in range(2):
+                self._resend = deque((0.0, topic) for topic in topics)
+                self._send_queued()
+                time.sleep(SEND_EVERY_S)
 
     def _send_queued(self) -> None:
         now = time.monotonic()

@@ -19,6 +19,21 @@ SHARED = Path(os.environ.get("ROVER_PLANNER_SHARED", REPO.parent / "shared"))
 MOVINGAI = SHARED / "benchmarks" / "movingai"
 
 
+def process_state(pid: int) -> tuple[str, int] | None:
+    """A process's state letter and parent pid (/proc/PID/stat), None when it is gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (FileNotFoundError, ProcessLookupError):
+        return None
+    return fields[0], int(fields[1])
+
+
+def is_running(pid: int) -> bool:
+    """Whether the process exists and has not exited (a zombie has)."""
+    state = process_state(pid)
+    return state is not None and state[0] != "Z"
+
+
 @pytest.fixture
 def movingai_dir() -> Path:
     if not (MOVINGAI / "maps").is_dir():

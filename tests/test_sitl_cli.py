@@ -10,7 +10,7 @@ import sys
 import time
 
 import pytest
-from conftest import MISSIONS
+from conftest import MISSIONS, is_running
 from pymavlink import mavutil
 
 
@@ -74,44 +74,48 @@ def test_sitl_unusable_log_is_one_line_exit_2(tmp_path, name, reason):
 
 FORKED = """
 import json, os, sys
-from pathlib import Path
-from pymavlink import mavutil
-from rover_planner.operations.sitl_process import SitlProcess, fork_simulators
+with open(sys.argv[2], "a") as f:  # each time this module runs: as the starter, or again in a child
+    f.write(f"{os.getpid()}\\n")
+if __name__ == "__main__":
+    from pathlib import Path
+    from pymavlink import mavutil
+    from rover_planner.operations.sitl_process import SitlProcess, fork_simulators
 
-fork_simulators()
-out = {}
-for run in range(2):  # the first starts the forkserver; the second is forked from it loaded
-    sim = SitlProcess(Path(sys.argv[1]), 1.0)
-    sim.wait_ready()
-    gcs = mavutil.mavlink_connection(sim.url, source_system=255, dialect="ardupilotmega")
-    gcs.mav.heartbeat_send(6, 8, 0, 0, 0)  # the simulator answers the peer that spoke first
-    hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=30)
-    out[f"heartbeat{run}"] = None if hb is None else hb.get_srcSystem()
-    gcs.close()
-    pid = sim.proc.pid
-    sim.stop()
-    out[f"code{run}"] = sim.exited()
-    out[f"gone{run}"] = not os.path.exists(f"/proc/{pid}") or open(f"/proc/{pid}/stat").read().split()[2] == "Z"
-bad = SitlProcess(Path(sys.argv[1]), 1.0, ["--frame", "boat"])
-bad.wait_ready()
-bad.proc.wait(timeout=30)
-out["bad"] = [bad.exited(), bad.error()]
-print(json.dumps(out))
+    fork_simulators()
+    out = {"runs": []}
+    for run in range(2):  # the first starts the forkserver; the second is forked from it loaded
+        sim = SitlProcess(Path(sys.argv[1]), 1.0)
+        sim.wait_ready()
+        gcs = mavutil.mavlink_connection(sim.url, source_system=255, dialect="ardupilotmega")
+        gcs.mav.heartbeat_send(6, 8, 0, 0, 0)  # the simulator answers the peer that spoke first
+        hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=30)
+        gcs.close()
+        sim.stop()
+        out["runs"].append([None if hb is None else hb.get_srcSystem(), sim.exited()])  # a code: it has ended
+    bad = SitlProcess(Path(sys.argv[1]), 1.0, ["--frame", "boat"])
+    bad.wait_ready()
+    bad.proc.wait(timeout=30)
+    out["bad"] = [bad.exited(), bad.error()]
+    print(json.dumps(out))
 """
 
 
-def test_a_forked_simulator_behaves_as_the_program_started_afresh():
+def test_a_forked_simulator_behaves_as_the_program_started_afresh(tmp_path):
     # Sweep workers fork their simulators from a forkserver that has the program loaded: it must behave as
-    # `python -m sitl_stub` does (it answers, stops on SIGTERM with 0, exits 2 with its one-line error).
+    # `python -m sitl_stub` does (it answers, stops on SIGTERM with 0, exits 2 with its one-line
+    # error), and never run its starter's main file again (multiprocessing would: a Ray worker's imports Ray).
     import json
 
-    r = subprocess.run([sys.executable, "-c", FORKED, str(MISSIONS / "paper_setup1.yaml")], capture_output=True,
-                       text=True, timeout=120)
+    script, runs = tmp_path / "starter.py", tmp_path / "runs.txt"
+    script.write_text(FORKED)
+    r = subprocess.run([sys.executable, str(script), str(MISSIONS / "paper_setup1.yaml"), str(runs)],
+                       capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout.strip().splitlines()[-1])
-    assert out == {"heartbeat0": 1, "code0": 0, "gone0": True, "heartbeat1": 1, "code1": 0, "gone1": True,
-                   "bad": [2, "rover-sitl: error: argument --frame: invalid choice: 'boat' (choose from 'skid', "
-                           "'ackermann') (see rover-sitl --help)"]}
+    assert out["runs"] == [[1, 0], [1, 0]]
+    assert out["bad"] == [2, "rover-sitl: error: argument --frame: invalid choice: 'boat' (choose from 'skid', "
+                             "'ackermann') (see rover-sitl --help)"]
+    assert len(runs.read_text().split()) == 1
 
 
 ABANDONED = """
@@ -127,49 +131,14 @@ os._exit(0)  # dies without stopping it, as a sweep worker killed for hanging do
 """
 
 
-def _running(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
-
-
 def test_a_forked_simulator_stops_when_the_process_that_started_it_dies():
     r = subprocess.run([sys.executable, "-c", ABANDONED, str(MISSIONS / "paper_setup1.yaml")], capture_output=True,
                        text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     pid = int(r.stdout.strip().splitlines()[-1])
     deadline = time.monotonic() + 30.0
-    while _running(pid) and time.monotonic() < deadline:
+    while is_running(pid) and time.monotonic() < deadline:
         time.sleep(0.1)
-    if _running(pid):  # ours: started by the script this test ran
+    if is_running(pid):  # ours: started by the script this test ran
         os.kill(pid, signal.SIGKILL)
         pytest.fail(f"the simulator {pid} outlived the process that started it")
-
-
-STARTER = """
-import os, sys
-with open(sys.argv[2], "a") as f:  # each time this module runs: as the starter, or again in a child
-    f.write(f"{os.getpid()}\\n")
-if __name__ == "__main__":
-    from pathlib import Path
-    from rover_planner.operations.sitl_process import SitlProcess, fork_simulators
-    fork_simulators()
-    for _ in range(3):
-        sim = SitlProcess(Path(sys.argv[1]), 1.0)
-        sim.wait_ready()
-        sim.stop()
-        print(sim.exited())
-"""
-
-
-def test_a_forked_simulator_does_not_run_its_starters_main_module_again(tmp_path):
-    # multiprocessing would have each child run the starter's main file again (a Ray worker's imports Ray).
-    script, runs = tmp_path / "starter.py", tmp_path / "runs.txt"
-    script.write_text(STARTER)
-    r = subprocess.run([sys.executable, str(script), str(MISSIONS / "paper_setup1.yaml"), str(runs)],
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.split() == ["0", "0", "0"]
-    assert len(runs.read_text().split()) == 1

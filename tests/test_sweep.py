@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import MISSIONS
+from conftest import MISSIONS, is_running, process_state
 
 from rover_planner.operations.sweep import run_sweep
 from rover_planner.operations.sweep_case import COLUMNS, WALL_COLUMNS
@@ -257,14 +257,15 @@ def test_a_log_that_cannot_be_read_is_a_row_with_its_error(tmp_path):
 def _live_workers() -> set[int]:
     """This process's children that are multiprocessing's spawned workers and have not exited."""
     out = set()
-    for stat in Path("/proc").glob("[0-9]*/stat"):
+    for proc in Path("/proc").glob("[0-9]*"):
+        state = process_state(int(proc.name))
+        if state is None or state[1] != os.getpid() or not is_running(int(proc.name)):
+            continue
         try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-            spawned = b"spawn_main" in (stat.parent / "cmdline").read_bytes()
+            if b"spawn_main" in (proc / "cmdline").read_bytes():
+                out.add(int(proc.name))
         except (FileNotFoundError, ProcessLookupError):
             continue
-        if int(fields[1]) == os.getpid() and fields[0] != "Z" and spawned:
-            out.add(int(stat.parent.name))
     return out
 
 

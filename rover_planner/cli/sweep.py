@@ -54,10 +54,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     results = ResultsDir(args.out)
     if results.root.exists() and not results.root.is_dir():
         raise InputError(args.out, "--out", "", "is a file; name a folder for the results")
-    held = results.sweeps() - {spec.name}
-    if held:  # one folder, one sweep: its report and spec.yaml would say another's
-        raise InputError(args.out, "--out", "", f"holds the cases of sweep {', '.join(sorted(held))!r}, not "
-                         f"{spec.name!r}: name another folder (or give the spec that sweep's name)")
+    held = results.sweep_name()
+    if held not in (None, spec.name):  # one folder, one sweep: its report and spec.yaml would say another's
+        raise InputError(args.out, "--out", "", f"holds the cases of sweep {held!r}, not {spec.name!r}: name "
+                         "another folder (or give the spec that sweep's name)")
     todo = len(pending(spec, results, args.retry_failed))
     executor = RayExecutor(None if args.ray == "local" else args.ray) if args.ray else PoolExecutor(args.workers)
     print(f"rover-planner: sweep {spec.name}: {len(spec.cases)} cases, {len(spec.cases) - todo} already in "

@@ -81,13 +81,15 @@ class ResultsDir:
             return set()
         return {p.stem for p in self.cases.glob("*.parquet")}
 
-    def sweeps(self) -> set[str]:
-        """The names of the sweeps whose cases are here (one, unless cases were added by hand)."""
-        if not self.done():
-            return set()
+    def sweep_name(self) -> str | None:
+        """The name of the sweep whose cases are here (None: no case yet). A folder holds one sweep (`sweep`
+        refuses another's spec), so one case file says it, however many there are."""
+        first = next(self.cases.glob("*.parquet"), None) if self.cases.is_dir() else None
+        if first is None:
+            return None
         import pyarrow.parquet as pq
 
-        return set(pq.read_table(self.cases, columns=["sweep"]).column("sweep").to_pylist())
+        return str(pq.read_table(first, columns=["sweep"]).column("sweep")[0])
 
     def failed(self) -> set[str]:
         """The ids of the cases here whose row has an error."""

@@ -180,20 +180,18 @@ class LiveView:
         self._send_queued()
         # Closing: a viewer that subscribed a moment ago still gets the kept messages due to it, now and once
         # more a send later, rather than the run waiting up to RESEND_AGAIN_S for the copy due then.
-        if self._resend:
-            topics = list(dict.fromkeys(topic for _, topic in self._resend))
-            for _ in range(2):
-                self._resend = deque((0.0, topic) for topic in topics)
-                self._send_queued()
-                time.sleep(SEND_EVERY_S)
+        due = set(topic for _, topic in self._resend)
+        if due:
+            for topic in due:
+                self._send_kept(topic)
+            time.sleep(SEND_EVERY_S)
+            for topic in due:
+                self._send_kept(topic)
 
     def _send_queued(self) -> None:
         now = time.monotonic()
         while self._resend and self._resend[0][0] <= now:  # subscriptions: the topic's kept messages again
-            topic = self._resend.popleft()[1]
-            for kept in self._latched.get(topic, {}).values():
-                for data, t in kept:
-                    self._channels[topic].log(data, t)
+            self._send_kept(self._resend.popleft()[1])
         while self._queue:
             self._send(*self._queue.popleft())
         # A new dict for publish, this one for us: a message published into it after this (publish had fetched
@@ -202,6 +200,12 @@ class LiveView:
         for (topic, source), (data, t_ns) in list(latest.items()):
             self._send(topic, data, t_ns, source)
             self._streams_forwarded += 1
+
+    def _send_kept(self, topic: str) -> None:
+        """The messages kept for a late subscriber of `topic`, sent again (not counted)."""
+        for kept in self._latched.get(topic, {}).values():
+            for data, t in kept:
+                self._channels[topic].log(data, t)
 
     def _send(self, topic: str, data: bytes, t_ns: int, source: Any = None) -> None:
         channel = self._channels[topic]

@@ -19,7 +19,7 @@ from rover_planner.mission.schema import load_mission
 from rover_planner.telemetry.recorder import DEFAULT_MAX_BYTES, Recorder
 from rover_planner.telemetry.run_log import RunLog
 from sitl_stub.link import Impairment, Link, parse_url
-from sitl_stub.sim import Simulator
+from sitl_stub.sim import Simulator, run_vehicles
 
 
 def _probability(text: str) -> float:
@@ -58,8 +58,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mission", required=True, help="mission YAML: its world, start pose and vehicle settings")
     p.add_argument("--connect", type=_url, default="udpout:127.0.0.1:14550",
                    help="udpin:HOST:PORT (listen) or udpout:HOST:PORT (send to, as ArduPilot SITL does); "
-                        "default udpout:127.0.0.1:14550")
-    p.add_argument("--sysid", type=_number(1, 255), default=1, metavar="1-255")
+                        "default udpout:127.0.0.1:14550. A fleet mission's rovers take PORT, PORT+1, .. in the "
+                        "order of its vehicles: (udpin port 0: a free port each)")
+    p.add_argument("--sysid", type=_number(1, 255), metavar="1-255",
+                   help="the vehicle's MAVLink system id (default 1; a fleet mission's rovers have theirs)")
     clock = p.add_mutually_exclusive_group()
     clock.add_argument("--speedup", type=_number(0.1, 1000.0), default=1.0,
                        help="simulated seconds per wall second (0.1-1000), free-running: the default, for any GCS")
@@ -109,30 +111,52 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RoverPlannerError as e:
         print(f"rover-sitl: error: {e}", file=sys.stderr)
         return e.exit_code
+    rovers = range(len(mission.fleet)) if mission.fleet else range(1)
+    if mission.fleet and args.sysid is not None:
+        print("rover-sitl: error: --sysid: a fleet mission gives each rover its own (vehicles[i].sysid)",
+              file=sys.stderr)
+        return 2
+    kind, host, port = parse_url(args.connect)
+    links: list[Link] = []
     try:
-        link = Link(args.connect, int(args.sysid), 1, impairment, args.seed, recorder, key)
+        for i in rovers:
+            sysid = mission.fleet[i].sysid if mission.fleet else int(args.sysid or 1)
+            url = f"{kind}:{host}:{port + i if port else 0}"
+            if port + i > 65535:
+                raise OSError(f"port {port + i} (rover {i + 1}) is out of range")
+            links.append(Link(url, sysid, 1, impairment, args.seed + 1000 * i, recorder, key,
+                              name=f"udp{sysid}" if mission.fleet else "udp"))
     except OSError as e:
-        print(f"rover-sitl: error: --connect {args.connect}: {e.strerror or e}", file=sys.stderr)
+        print(f"rover-sitl: error: --connect {args.connect}: {getattr(e, 'strerror', None) or e}", file=sys.stderr)
+        for link in links:
+            link.close()
         if recorder is not None:
             recorder.close()
         return 2
-    sim = Simulator(mission, link, sysid=int(args.sysid), speedup=args.speedup, gcs_sysids=args.gcs_sysid,
-                    lockstep=args.lockstep, boot_s=args.boot_s, ready_s=args.ready_s, frame=args.frame,
-                    report_collisions=args.report_collisions)
+    sims = [Simulator(mission.rover(i), link, sysid=link.mav.srcSystem, speedup=args.speedup,
+                      gcs_sysids=args.gcs_sysid, lockstep=args.lockstep, boot_s=args.boot_s, ready_s=args.ready_s,
+                      frame=args.frame, report_collisions=args.report_collisions)
+            for i, link in zip(rovers, links, strict=True)]
+    for sim in sims:
+        sim.others = [o for o in sims if o is not sim]
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: sim.stop())
+        signal.signal(sig, lambda *_: sims[0].stop())
     g = mission.world
-    print(f"rover-sitl: vehicle {args.sysid} on {args.connect} (bound {link.address[0]}:{link.address[1]}), "
-          f"world {g.width}x{g.height} cells of {g.resolution} m, "
-          f"{'lock-step' if args.lockstep else f'speedup {args.speedup:g}x'}", flush=True)
+    for sim in sims:
+        print(f"rover-sitl: vehicle {sim.sysid} on {sim.link.url} (bound {sim.link.address[0]}:"
+              f"{sim.link.address[1]}), world {g.width}x{g.height} cells of {g.resolution} m, "
+              f"{'lock-step' if args.lockstep else f'speedup {args.speedup:g}x'}", flush=True)
     try:
-        sim.run(args.duration)
+        run_vehicles(sims, args.duration)
     finally:
-        link.close()
+        for link in links:
+            link.close()
         if recorder is not None:
             recorder.close()
-    v = sim.vehicle
-    print(f"rover-sitl: stopped at {sim.t:.1f} s simulated: {v.distance:.1f} m driven, {sim.collisions} collisions, "
-          f"{link.stats.received} messages in, {link.stats.sent} out, {link.stats.bad} bad, "
-          f"{link.stats.flooded} over a peer's rate limit", flush=True)
+    for sim in sims:
+        stats = sim.link.stats
+        rovers_hit = f" ({sim.rover_collisions} with other rovers)" if mission.fleet else ""
+        print(f"rover-sitl: vehicle {sim.sysid} stopped at {sim.t:.1f} s simulated: {sim.vehicle.distance:.1f} m "
+              f"driven, {sim.collisions + sim.rover_collisions} collisions{rovers_hit}, {stats.received} messages "
+              f"in, {stats.sent} out, {stats.bad} bad, {stats.flooded} over a peer's rate limit", flush=True)
     return 0

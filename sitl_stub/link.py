@@ -81,8 +81,11 @@ class Link:
     """MAVLink over UDP as the vehicle (sysid/compid); `poll()` returns (message, peer) pairs."""
 
     def __init__(self, url: str, sysid: int = 1, compid: int = 1, impairment: Impairment = Impairment(),
-                 seed: int = 0, recorder: Recorder | None = None, signing_key: bytes | None = None) -> None:
+                 seed: int = 0, recorder: Recorder | None = None, signing_key: bytes | None = None,
+                 name: str = "udp") -> None:
         kind, host, port = parse_url(url)
+        self.url = url
+        self.name = name  # the link's name in a recording (a fleet records one per vehicle)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.peers: dict[Peer, float] = {}  # peer -> wall time last heard
         if kind == "udpin":
@@ -119,7 +122,7 @@ class Link:
         # What crosses the socket is recorded: after loss, with duplicates, at the moment it is sent or parsed.
         self.recorder = recorder
         if recorder is not None:
-            recorder.add_link("udp", url, local="vehicle", remote="gcs")
+            recorder.add_link(name, url, local="vehicle", remote="gcs")
 
     def lock_step(self, clock: Callable[[], float]) -> None:
         """Count latency and reordering in the simulation's `clock`, and hear nothing before the first grant
@@ -193,7 +196,7 @@ class Link:
             self.sock.sendto(item.data, item.peer)
             self.stats.sent += 1
             if self.recorder is not None:
-                self.recorder.frame("udp", "out", item.data, item.msg)
+                self.recorder.frame(self.name, "out", item.data, item.msg)
         except OSError:  # nobody listening (ICMP refused) or a full buffer: UDP drops it
             self.stats.dropped += 1
 
@@ -265,7 +268,7 @@ class Link:
             self.stats.received += len(good)
             if self.recorder is not None:
                 for m in good:
-                    self.recorder.frame("udp", "in", m.get_msgbuf(), m)
+                    self.recorder.frame(self.name, "in", m.get_msgbuf(), m)
         return good
 
     def close(self) -> None:

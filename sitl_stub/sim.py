@@ -8,6 +8,13 @@ and what arrives over UDP, and when, is the only outside input. Lock-stepped
 the controlling ground station grants, frames are handled at the start of a window, and
 everything (latency, timeouts, the failsafe) counts simulated time: the same inputs give
 the same drive on any machine.
+
+A fleet (`run_vehicles`) is several Simulators on one clock in one world, each its own MAVLink system
+on its own link (as ArduPilot SITL's `-I N` instances, each on its own port): every rover is an
+obstacle of its footprint to the others' lidar, and a move that would bring two footprints into
+contact is stopped, as one into a wall. Lock-stepped, the fleet's clock advances only as far as the
+ground stations of all vehicles have granted (one each), and every grant is answered at the tick
+where the window ended, so all of them see the same windows.
 """
 
 from __future__ import annotations
@@ -32,7 +39,7 @@ from sitl_stub.param_server import ParamServer
 from sitl_stub.params import Params
 from sitl_stub.telemetry import Schedule
 from sitl_stub.vehicle import Leg, VehicleState, bearing, leg_progress, step, wrap180
-from sitl_stub.world import World
+from sitl_stub.world import World, discs_in_view
 
 MANUAL, HOLD, AUTO, RTL, GUIDED, INITIALISING = 0, 4, 10, 11, 15, 16
 MODES = {MANUAL: "MANUAL", HOLD: "HOLD", AUTO: "AUTO", RTL: "RTL", GUIDED: "GUIDED"}
@@ -136,6 +143,9 @@ class Simulator:
         self.speed_override: float | None = None
         self.guided: tuple[float, float] | None = None
         self.collisions = 0
+        self.others: list[Simulator] = []  # the fleet's other rovers, in the same world (run_vehicles)
+        self.touching: set[int] = set()  # sysids of the rovers this one is in contact with
+        self.rover_collisions = 0  # contacts with another rover (each counted once, as it begins)
         self.rtl_done = False
         self.reached: list[int] = []
         self.requested: list[tuple[str, Requester]] = []  # REQUEST_MESSAGE answers, sent after the ACK
@@ -176,20 +186,7 @@ class Simulator:
 
     def run(self, duration: float | None = None) -> None:
         """Run until `stop()` or `duration` simulated seconds."""
-        if self.lockstep:
-            self._run_lockstep(duration)
-            return
-        dt = 1.0 / RATE_HZ
-        wall0 = time.monotonic()
-        while not self.stopped and (duration is None or self.t < duration):
-            due = wall0 + (self.t + dt) / self.speedup if math.isfinite(self.speedup) else 0.0
-            wait = due - time.monotonic()
-            for msg, address in self.link.poll(timeout=min(max(wait, 0.0), 0.05)):
-                self.dispatch(msg, address)
-            self._check_gcs_failsafe()
-            self._report_offenders()
-            if time.monotonic() >= due:
-                self.step(dt)
+        run_vehicles([self], duration)
 
     def _report_offenders(self) -> None:
         while self.link.new_offenders:
@@ -199,47 +196,9 @@ class Simulator:
             host, port = self.link.limit.new_offenders.pop(0)
             self.statustext(mavlink.MAV_SEVERITY_WARNING, f"flood from {host}:{port}: frames dropped")
 
-    def _run_lockstep(self, duration: float | None) -> None:
-        """Windows of simulated time as the ground station grants them: what reached us before the grant
-        is handled at the window's first tick (what came after it waits for the next window); a window
-        that handled anything ends after that tick, so each request and answer costs one loop."""
-        dt = 1.0 / RATE_HZ
-        backlog: list[tuple[Any, tuple[str, int]]] = []
-        grantor: tuple[str, int] | None = None  # who granted the last window
-        while not self.stopped and (duration is None or self.t < duration):
-            # A ground station that was not the last to grant starts a session of its own (a second `run` on
-            # the same vehicle): it counts ticks from 0, so it is told the clock (an answer, no window).
-            for m, a in backlog:
-                if is_grant(m) and self._for_us(m) and grantor is not None and a != grantor \
-                        and int(m.param1) <= self.tick:
-                    grantor = a
-                    self.link.send_control(grant_ack(self.tick, m.get_srcSystem(), m.get_srcComponent()), a)
-            # A grant for a tick we stand at or beyond is a copy (sent again while we were starting): no window.
-            grant = next((i for i, (m, _) in enumerate(backlog)
-                          if is_grant(m) and self._for_us(m) and int(m.param1) > self.tick), None)
-            if grant is None:
-                self.link.flush()
-                select.select([self.link.sock], [], [], 0.05)
-                self.link.read()
-                backlog += self.link.due()
-                continue
-            before, (msg, address), backlog = backlog[:grant], backlog[grant], backlog[grant + 1:]
-            grantor = address
-            before = [(m, a) for m, a in before if not is_grant(m)]  # (the link hears nothing before the first)
-            for m, a in before:
-                self.dispatch(m, a)
-            handled, ran = bool(before), 0
-            while self.tick < int(msg.param1) and not (handled and ran):
-                self._check_gcs_failsafe()
-                self._report_offenders()
-                self.step(dt)
-                self.tick += 1
-                ran += 1
-                for m, a in self.link.due():  # what a latency held back comes in at its tick (grants never wait)
-                    self.dispatch(m, a)
-                    handled = True
-            self.link.flush()
-            self.link.send_control(grant_ack(self.tick, msg.get_srcSystem(), msg.get_srcComponent()), address)
+    def _housekeeping(self) -> None:
+        self._check_gcs_failsafe()
+        self._report_offenders()
 
     def _check_gcs_failsafe(self) -> None:
         """ArduPilot Rover's GCS failsafe: no heartbeat from SYSID_MYGCS for FS_TIMEOUT (once one was heard)
@@ -293,18 +252,28 @@ class Simulator:
         v = self.vehicle
         before = (v.x, v.y)
         self._drive(dt)
-        if (v.x, v.y) != before and self._path_collides(before[0], before[1], v.x, v.y):
-            # The world stops the rover at the last free place: it never passes through an obstacle. It
-            # keeps its new heading (a disc turns freely where it stands), so steering can take it off the
-            # wall, as a real rover scrapes off one; one that could not turn would stay pinned for good. The
-            # autopilot has no idea it hit something (ArduPilot has no collision sensor): by default it says
-            # nothing and keeps its mode; --report-collisions restores the stub's own report and HOLD.
+        hit = self._path_collides(before[0], before[1], v.x, v.y) if (v.x, v.y) != before else None
+        if hit is not None:
+            # The world stops the rover at the last free place: it never passes through an obstacle (or
+            # another rover). It keeps its new heading (a disc turns freely where it stands), so steering can
+            # take it off the wall, as a real rover scrapes off one; one that could not turn would stay pinned
+            # for good. The autopilot has no idea it hit something (ArduPilot has no collision sensor): by
+            # default it says nothing and keeps its mode; --report-collisions restores the stub's own report
+            # and HOLD.
             v.x, v.y = before
             v.speed = 0.0
-            self.collisions += 1
-            if self.report_collisions:
-                self._set_mode(HOLD)
-                self.statustext(mavlink.MAV_SEVERITY_CRITICAL, f"collision at {v.x:.2f},{v.y:.2f}")
+            if hit is self:
+                self.collisions += 1
+                if self.report_collisions:
+                    self._set_mode(HOLD)
+                    self.statustext(mavlink.MAV_SEVERITY_CRITICAL, f"collision at {v.x:.2f},{v.y:.2f}")
+            elif hit.sysid not in self.touching:
+                self.rover_collisions += 1
+                if self.report_collisions:
+                    self._set_mode(HOLD)
+                    self.statustext(mavlink.MAV_SEVERITY_CRITICAL,
+                                    f"collision at {v.x:.2f},{v.y:.2f} with vehicle {hit.sysid}")
+        self.touching = {o.sysid for o in self.others if self._gap_m(o, v.x, v.y) <= 1e-9}
         for name, who in self.requested:
             self._stream(name, who)
         self.requested.clear()
@@ -324,13 +293,27 @@ class Simulator:
             self._stream("GPS_RAW_INT")
             self._stream("HOME_POSITION")
 
-    def _path_collides(self, x0: float, y0: float, x1: float, y1: float) -> bool:
-        """Whether the footprint touches an obstacle anywhere on the step from (x0, y0) to (x1, y1):
-        checked every quarter cell, so no speed lets the rover tunnel through a thin wall."""
+    def _path_collides(self, x0: float, y0: float, x1: float, y1: float) -> Simulator | None:
+        """What the footprint touches first on the step from (x0, y0) to (x1, y1): an obstacle (`self`), another
+        rover it closes on (that one), or nothing (None); checked every quarter cell, so no speed lets the rover
+        tunnel through a thin wall. A rover already in contact may move away."""
         radius = self.params["SIM_FOOTPRINT"]
         n = max(1, math.ceil(math.hypot(x1 - x0, y1 - y0) / (self.world.resolution / 4)))
-        return any(self.world.collides(x0 + (x1 - x0) * i / n, y0 + (y1 - y0) * i / n, radius)
-                   for i in range(1, n + 1))
+        gaps = [self._gap_m(o, x0, y0) for o in self.others]
+        for i in range(1, n + 1):
+            x, y = x0 + (x1 - x0) * i / n, y0 + (y1 - y0) * i / n
+            if self.world.collides(x, y, radius):
+                return self
+            for o, gap in zip(self.others, gaps, strict=True):
+                now = self._gap_m(o, x, y)
+                if now <= 0.0 and now < gap:
+                    return o
+        return None
+
+    def _gap_m(self, other: Simulator, x: float, y: float) -> float:
+        """Metres between this rover's footprint at (x, y) and `other`'s where it is (negative: overlapping)."""
+        o = other.vehicle
+        return math.hypot(o.x - x, o.y - y) - self.params["SIM_FOOTPRINT"] - other.params["SIM_FOOTPRINT"]
 
     # --- driving -------------------------------------------------------------------------
 
@@ -793,6 +776,10 @@ class Simulator:
         if self._scan_at is None or self._scan_at[0] != self.t:
             v = self.vehicle
             d = self.world.scan(v.x, v.y, v.heading, self.params["SIM_LIDAR_RANGE"], self.lidar_angles)
+            if self.others:
+                discs = np.array([(o.vehicle.x, o.vehicle.y, o.params["SIM_FOOTPRINT"]) for o in self.others])
+                d = np.minimum(d, discs_in_view(v.x, v.y, v.heading, self.params["SIM_LIDAR_RANGE"],
+                                                self.lidar_angles, discs))
             self._scan_at = (self.t, d.reshape(LIDAR_SECTORS, LIDAR_RAYS_PER_SECTOR).min(axis=1))
         return self._scan_at[1]
 
@@ -820,6 +807,94 @@ class Simulator:
         reply = struct.pack("<HBBBBBBI", (seq + 1) % 65536, session, FTP_NAK, 1, opcode, 0, 0, 0) + bytes([error])
         self.reply(mavlink.MAVLink_file_transfer_protocol_message(0, who.sysid, who.compid,
                                                                   list(reply.ljust(251, b"\0"))), who)
+
+
+def run_vehicles(sims: list[Simulator], duration: float | None = None) -> None:
+    """Run the vehicles of one world on one clock until any is stopped (`stop()`) or `duration` simulated
+    seconds: free-running at the first one's speed-up, or lock-stepped (all or none are)."""
+    if sims[0].lockstep:
+        _run_lockstep(sims, duration)
+    else:
+        _run_free(sims, duration)
+
+
+def _running(sims: list[Simulator], duration: float | None) -> bool:
+    return not any(s.stopped for s in sims) and (duration is None or sims[0].t < duration)
+
+
+def _run_free(sims: list[Simulator], duration: float | None) -> None:
+    dt = 1.0 / RATE_HZ
+    speedup = sims[0].speedup
+    wall0 = time.monotonic()
+    while _running(sims, duration):
+        due = wall0 + (sims[0].t + dt) / speedup if math.isfinite(speedup) else 0.0
+        for s in sims:
+            s.link.flush()
+        select.select([s.link.sock for s in sims], [], [], min(max(due - time.monotonic(), 0.0), 0.05))
+        for s in sims:
+            for msg, address in s.link.poll():
+                s.dispatch(msg, address)
+            s._housekeeping()
+        if time.monotonic() >= due:
+            for s in sims:
+                s.step(dt)
+
+
+def _run_lockstep(sims: list[Simulator], duration: float | None) -> None:
+    """Windows of simulated time as the ground stations grant them (each vehicle's own; the window ends at
+    the least granted tick): what reached a vehicle before its grant is handled at the window's first tick
+    (what came after it waits for the next window); a window that handled anything ends after that tick, so
+    each request and answer costs one loop. Every grant is answered where the window ended."""
+    dt = 1.0 / RATE_HZ
+    backlogs: list[list[tuple[Any, tuple[str, int]]]] = [[] for _ in sims]
+    grantors: list[tuple[str, int] | None] = [None] * len(sims)  # who granted each vehicle's last window
+    while _running(sims, duration):
+        grants: list[int | None] = []
+        for i, s in enumerate(sims):
+            # A ground station that was not the last to grant starts a session of its own (a second `run` on
+            # the same vehicle): it counts ticks from 0, so it is told the clock (an answer, no window).
+            for m, a in backlogs[i]:
+                if is_grant(m) and s._for_us(m) and grantors[i] is not None and a != grantors[i] \
+                        and int(m.param1) <= s.tick:
+                    grantors[i] = a
+                    s.link.send_control(grant_ack(s.tick, m.get_srcSystem(), m.get_srcComponent()), a)
+            # A grant for a tick we stand at or beyond is a copy (sent again while we were starting): no window.
+            grants.append(next((k for k, (m, _) in enumerate(backlogs[i])
+                                if is_grant(m) and s._for_us(m) and int(m.param1) > s.tick), None))
+        if any(g is None for g in grants):
+            for s in sims:
+                s.link.flush()
+            select.select([s.link.sock for s in sims], [], [], 0.05)
+            for i, s in enumerate(sims):
+                s.link.read()
+                backlogs[i] += s.link.due()
+            continue
+        granted = []
+        handled = False
+        for i, s in enumerate(sims):
+            k = grants[i]
+            assert k is not None
+            before, (msg, address), backlogs[i] = backlogs[i][:k], backlogs[i][k], backlogs[i][k + 1:]
+            grantors[i] = address
+            granted.append((msg, address))
+            before = [(m, a) for m, a in before if not is_grant(m)]  # (the link hears nothing before the first)
+            for m, a in before:
+                s.dispatch(m, a)
+            handled = handled or bool(before)
+        until, ran = min(int(m.param1) for m, _ in granted), 0
+        while sims[0].tick < until and not (handled and ran):
+            for s in sims:
+                s._housekeeping()
+                s.step(dt)
+                s.tick += 1
+            ran += 1
+            for s in sims:
+                for m, a in s.link.due():  # what a latency held back comes in at its tick (grants never wait)
+                    s.dispatch(m, a)
+                    handled = True
+        for s, (msg, address) in zip(sims, granted, strict=True):
+            s.link.flush()
+            s.link.send_control(grant_ack(s.tick, msg.get_srcSystem(), msg.get_srcComponent()), address)
 
 
 # AP_Mission::Mission_Command::type(), for the "Mission: %u %s" STATUSTEXT of AP_Mission::start_command

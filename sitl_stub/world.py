@@ -42,6 +42,28 @@ class World:
         return _scan(self.blocked, self.resolution, x, y, heading, range_m, np.asarray(angles, dtype=np.float64))
 
 
+def discs_in_view(x: float, y: float, heading: float, range_m: float, angles: np.ndarray,
+                  discs: np.ndarray) -> np.ndarray:
+    """Distance (m) along each ray at `angles` (degrees clockwise from `heading`) from (x, y) to the first of
+    `discs` (rows east, north, radius: the other rovers of a fleet) it meets; inf where none lies within
+    `range_m`.
+
+    >>> d = discs_in_view(0.0, 0.0, 0.0, 8.0, np.array([0.0, 90.0]), np.array([[0.0, 3.0, 0.5]]))
+    >>> [round(float(v), 2) for v in d]           # ahead (north) a rover 3 m off, 0.5 m wide: its edge at 2.5
+    [2.5, inf]
+    """
+    rad = np.radians(heading + np.asarray(angles, dtype=np.float64))
+    ux, uy = np.sin(rad), np.cos(rad)
+    out = np.full(len(rad), np.inf)
+    for ox, oy, r in discs:
+        dx, dy = ox - x, oy - y
+        along = dx * ux + dy * uy
+        off2 = dx * dx + dy * dy - along * along  # squared distance of the disc's centre from each ray
+        t = np.maximum(along - np.sqrt(np.maximum(r * r - off2, 0.0)), 0.0)
+        out = np.where((off2 <= r * r) & (along > 0) & (t <= range_m), np.minimum(out, t), out)
+    return out
+
+
 def warm_up() -> None:
     """Load the compiled kernels (from numba's cache, or compile them): a simulator forked after this starts
     without that cost."""

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 
 from rover_planner.cli.plan import check_output, prepare_core
 from rover_planner.common.errors import InputError, LogFileError
+from rover_planner.common.text_table import text_table
 from rover_planner.mavlink.signing import resolve_key
 from rover_planner.mission.schema import Mission, load_mission
 
@@ -158,7 +159,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     from rover_planner.operations.drive import DriveOptions, drive
     from rover_planner.telemetry.run_log import RunLog
 
-    mission = load_one_rover(args.mission)
+    mission = load_mission(args.mission)
+    if mission.fleet:
+        return _run_fleet(args, mission)
     prepare_core()
     settings = replace(mission.planner, algorithm=args.algorithm or mission.planner.algorithm,
                        connectivity=args.connectivity or mission.planner.connectivity)
@@ -181,6 +184,46 @@ def cmd_run(args: argparse.Namespace) -> int:
           f"{s.replans} replans, {s.collisions} collisions, {_violations(s)}, planning {s.planning_ms:.0f} ms, "
           f"{s.uploads} uploads; "
           f"{s.clock} clock, {s.realtime_factor:.0f}x real time")
+    return 0
+
+
+def _run_fleet(args: argparse.Namespace, mission: Mission) -> int:
+    """`run` on a fleet mission: the simulated fleet started, every rover driven, one line per rover and the
+    fleet's summary."""
+    from rover_planner.operations.drive import DriveOptions
+    from rover_planner.operations.fleet_drive import drive_fleet
+    from rover_planner.telemetry.run_log import RunLog
+
+    if args.connect:
+        raise InputError(args.mission, "vehicles", f"{len(mission.fleet)} rovers",
+                         "a fleet is driven on the bundled simulator (no --connect yet)")
+    prepare_core()
+    settings = replace(mission.planner, connectivity=args.connectivity or mission.planner.connectivity)
+    rec = _open_recorder(args, "run")
+    log = RunLog(rec, mission)
+    log.session("run", args.argv)
+    options = DriveOptions(speedup=args.speedup, gcs_sysid=args.gcs_sysid, wait_s=args.wait,
+                           timeout_s=args.timeout, ready_timeout_s=args.ready_timeout,
+                           arm_timeout_s=args.arm_timeout, signing_key=_signing_key(args))
+    try:
+        s = drive_fleet(mission, Path(args.mission), settings, args.known, log, options)
+    except KeyboardInterrupt:
+        print("\nrover-planner: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        _close_recorder(rec)
+    rows = [[name, f"{r.travel_s:.1f}", f"{w:.1f}", f"{r.distance_m:.1f}", str(r.turns), str(r.replans),
+             str(r.collisions), str(r.clearance_violations), str(r.uploads)]
+            for name, r, w in zip(s.names, s.rovers, s.waits_s, strict=True)]
+    rows.append(["fleet", f"{s.sum_s:.1f}", f"{sum(s.waits_s):.1f}", f"{sum(r.distance_m for r in s.rovers):.1f}",
+                 str(sum(r.turns for r in s.rovers)), str(s.fleet_replans), str(sum(r.collisions for r in s.rovers)),
+                 str(sum(r.clearance_violations for r in s.rovers)), str(sum(r.uploads for r in s.rovers))])
+    print("\n".join(text_table(["rover", "travel s", "waits s", "distance m", "turns", "replans", "collisions",
+                                "clearance violations", "uploads"], rows)))
+    closest = f" (closest {s.min_rover_gap_m:.2f} m apart)" if s.min_rover_gap_m is not None else ""
+    print(f"fleet done: {len(s.names)} rovers, makespan {s.makespan_s:.1f} s, sum of travel {s.sum_s:.1f} s (planned "
+          f"{s.planned_sum_s:.1f} s, lower bound {s.lower_bound_s:.1f} s), {s.rover_violations} rover-rover "
+          f"violations{closest}, fleet planning {s.planning_ms:.0f} ms; {s.wall_s:.1f} s wall")
     return 0
 
 

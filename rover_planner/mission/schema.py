@@ -17,7 +17,7 @@ Example:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -65,6 +65,14 @@ class Mission:
     vehicle: VehicleSettings = field(default_factory=VehicleSettings)
     files: list[Path] = field(default_factory=list)
     fleet: list[FleetVehicle] = field(default_factory=list)
+
+    def rover(self, i: int) -> Mission:
+        """The mission as rover `i` of its fleet drives it: that rover's start pose, goals and vehicle settings
+        (a mission without `vehicles:` is its own rover 0)."""
+        if not self.fleet:
+            return self
+        r = self.fleet[i]
+        return replace(self, start=r.start, start_heading=r.start_heading, goals=list(r.goals), vehicle=r.vehicle)
 
 
 class _Reader:

@@ -61,18 +61,18 @@ def one_rover(mission: Mission) -> Mission:
 
 def vehicle_link(url: str, gcs_sysid: int, wait_s: float, rec: Recorder | None,
                  signing_key: bytes | None = None, lockstep: bool = False,
-                 alive: Callable[[], bool] = lambda: True) -> tuple[Any, Any]:
+                 alive: Callable[[], bool] = lambda: True, name: str = "vehicle") -> tuple[Any, Any]:
     """Connect, record the link, find the vehicle, and ask it for its AUTOPILOT_VERSION (for the log; asked
     with or without one, so that recording does not change what goes over the link). `lockstep`: grant the
     (simulated) vehicle its time whenever we wait for it (mavlink/lockstep.py); `alive`: whether the vehicle
-    can still answer (a simulator we started has not exited)."""
+    can still answer (a simulator we started has not exited); `name`: the link's in the recording."""
     conn = connect(url, gcs_sysid)
     if signing_key is not None:
         sign_connection(conn, signing_key)
     if lockstep:
         LockStep(conn)
     if rec is not None:
-        rec.attach(conn, "vehicle", url)  # after the LockStep: each grant goes out before the recording is written
+        rec.attach(conn, name, url)  # after the LockStep: each grant goes out before the recording is written
     status_watch(conn)  # before the first HEARTBEAT: what the vehicle says of itself, from its first word
     try:
         vehicle = wait_vehicle(conn, wait_s, alive)

@@ -125,7 +125,9 @@ class RunSummary:
 
 
 @dataclass
-class _Route:
+class MissionRoute:
+    """The route the vehicle's mission follows: its cells and which of them are the mission's items."""
+
     cells: np.ndarray
     marks: np.ndarray  # marks[s]: index into cells of mission item s (marks[0]: the start, home's place)
 
@@ -155,7 +157,7 @@ class MissionRun:
         self.ready_timeout_s = ready_timeout_s  # for the vehicle to boot and find its position
         self.arm_timeout_s = arm_timeout_s  # for its arming checks to pass
         self.alive = alive
-        self.show = show or _progress_line
+        self.show = show or progress_line
         self.log = log or RunLog(None, mission)
         self.log.use_clock(self.clock)
         self.client = MissionClient(conn, vehicle.sysid, vehicle.compid)
@@ -171,7 +173,7 @@ class MissionRun:
         self.sim_time_s = 0.0
         self.started_s: float | None = None
         self.current = 0
-        self.route: _Route | None = None
+        self.route: MissionRoute | None = None
         self.last_heartbeat = self.clock()
         self.last_beat = -math.inf  # when we last sent our own
         self.positions_heard = self.attitudes_heard = 0
@@ -232,7 +234,7 @@ class MissionRun:
                        waypoints=len(marks) - 1, start=list(start), **drive.figures())
         if drive.faults:
             self._notice("route_not_clear", f"{kind} from {start}: {drive.warning()}", **drive.figures())
-        self.route = _Route(cells, marks)
+        self.route = MissionRoute(cells, marks)
         self.current = 1  # the old mission's progress, reported while this one goes up, is not this route's
         self.log.route(cells, cells[marks])
         points = cells_to_geo(self.mission.origin, cells[marks[1:]], self.res)
@@ -293,12 +295,16 @@ class MissionRun:
         self.last_heartbeat = self.clock()
         if not self.follow(self.timeout_s):
             raise LinkLostError(f"the mission did not finish within {self.timeout_s:g} s")
+        self.finish(wall0)
+        self.show(self._status() + "\n")
+        return self.summary
+
+    def finish(self, wall0: float) -> None:
+        """The summary's travel, wall time and turns, once the last goal is reached (`wall0`: when it began)."""
         self.summary.travel_s = self.sim_time_s - (self.started_s or 0.0)
         self.summary.wall_s = time.monotonic() - wall0
         self.summary.turns = route_metrics(np.array([self.mission.start, *self.summary.waypoints_reached]),
                                            self.res, 0.0, None).turns if self.summary.waypoints_reached else 0
-        self.show(self._status() + "\n")
-        return self.summary
 
     def follow(self, timeout_s: float, vehicle_s: float | None = None) -> bool:
         """Follow the rover, replanning as it goes, until the last goal (True) or `timeout_s` wall seconds or
@@ -688,6 +694,7 @@ class MissionRun:
         increment = msg.increment_f if msg.increment_f > 0 else float(msg.increment)
         points = obstacle_points(x, y, heading, np.array(msg.distances), increment, msg.angle_offset,
                                  msg.min_distance, msg.max_distance, body)
+        points = points[~self._on_others(points, t)]
         self.log.obstacles(points)
         seen = across_edges(points[off_known(points, self.known, self.res, SENSING_TOLERANCE_M)], (x, y), self.res,
                             FACE_SNAP_M)
@@ -704,6 +711,11 @@ class MissionRun:
         self._inflate_around(new)
         if not self.done and self._blocked_ahead_m() < math.inf:
             self.blocked = True
+
+    def _on_others(self, points: np.ndarray, t: float) -> np.ndarray:
+        """Which lidar points (east, north; seen at the vehicle's time `t`) are other vehicles rather than
+        obstacles: none of a rover alone (a fleet's rover knows where the others are)."""
+        return np.zeros(len(points), dtype=bool)
 
     def _inflate_around(self, cells: np.ndarray) -> None:
         """Update the inflated grid only in a window around new obstacle cells: inflation reaches
@@ -822,7 +834,7 @@ class MissionRun:
         return True
 
 
-def _progress_line(text: str) -> None:
+def progress_line(text: str) -> None:
     end = "" if text.endswith("\n") else ("\r" if sys.stdout.isatty() else "\n")
     sys.stdout.write(text.rstrip("\n") + (" " * 4 if end == "\r" else "") + (end or "\n"))
     sys.stdout.flush()

@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import os
+import re
 import runpy
 import select
 import signal
@@ -138,9 +139,13 @@ class SitlProcess:
     is None), stopped by `stop()`."""
 
     def __init__(self, mission: Path, speedup: float | None, extra: list[str] | None = None,
-                 signing_key: bytes | None = None) -> None:
-        self.port = free_udp_port()
+                 signing_key: bytes | None = None, vehicles: int = 1) -> None:
+        # One rover: a port picked here, so that `url` is known at once. A fleet: each rover's port picked by
+        # the simulator (udpin port 0), `urls` known once wait_ready() has read them.
+        self.vehicles = vehicles
+        self.port = free_udp_port() if vehicles == 1 else 0
         self.url = f"udpout:127.0.0.1:{self.port}"  # where we connect: the stub listens there
+        self.urls = [self.url] if vehicles == 1 else []
         # A signing key goes by the environment, never the command line (which `ps` shows anyone).
         env = {k: v for k, v in os.environ.items() if k != ENV_KEY}
         if signing_key is not None:
@@ -155,13 +160,19 @@ class SitlProcess:
                                          stderr=subprocess.PIPE, text=True, env=env)
 
     def wait_ready(self, timeout_s: float = 15.0) -> None:
-        """Wait (at most `timeout_s`) until the simulator says it has bound its port, so that nothing we
-        send first is lost to a socket not yet open (or until it exits: `exited()` tells)."""
+        """Wait (at most `timeout_s`) until the simulator says it has bound its port (a fleet: every rover's,
+        into `urls`), so that nothing we send first is lost to a socket not yet open (or until it exits:
+        `exited()` tells)."""
         assert self.proc.stdout is not None
         deadline = time.monotonic() + timeout_s
         while self.proc.poll() is None and time.monotonic() < deadline:
             if select.select([self.proc.stdout], [], [], min(0.1, max(deadline - time.monotonic(), 0)))[0]:
-                self.proc.stdout.readline()  # "rover-sitl: vehicle 1 on udpin:... (bound ...)"
+                # "rover-sitl: vehicle 1 on udpin:... (bound HOST:PORT), ..": a fleet's lines come together (and
+                # the text stream reads them ahead of select), so the rest are read as they are.
+                for _ in range(self.vehicles):
+                    bound = re.search(r"\(bound ([\d.]+):(\d+)\)", self.proc.stdout.readline())
+                    if self.vehicles > 1 and bound:
+                        self.urls.append(f"udpout:{bound[1]}:{bound[2]}")
                 return
 
     def exited(self) -> int | None:

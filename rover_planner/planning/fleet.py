@@ -51,7 +51,7 @@ import numpy as np
 from rover_planner.common.errors import NoRouteError
 from rover_planner.planning.grid import GridMap
 from rover_planner.planning.moves import Neighbourhood, neighbourhood
-from rover_planner.planning.planner import planning_grid
+from rover_planner.planning.planner import open_way_out, planning_grid
 from rover_planner.planning.settings import VehicleSettings
 from rover_planner.planning.sipp import MAX_EXPANDED, Reservations, SafeIntervalSearch
 
@@ -201,7 +201,11 @@ class _Fleet:
                  gap_m: float, max_expansions: int) -> None:
         self.members, self.moves, self.resolution, self.max_expansions = members, moves, resolution, max_expansions
         grid = GridMap(blocked, resolution)
-        self.frees = [~planning_grid(grid, m.vehicle.radius_m) for m in members]
+        self.frees = []
+        for m in members:
+            inflated = planning_grid(grid, m.vehicle.radius_m)
+            open_way_out(inflated, grid, tuple(m.start), m.vehicle.radius_m)  # one that stopped too near may leave
+            self.frees.append(~inflated)
         self.h, self.w = blocked.shape
         for m, free in zip(members, self.frees, strict=True):
             for cell, what in [(m.start, "start"), *((g, "goal") for g in m.goals)]:

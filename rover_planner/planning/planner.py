@@ -135,7 +135,7 @@ def planning_margin(grid: GridMap, settings: PlannerSettings, vehicle: VehicleSe
     return margin_cost(grid.blocked, vehicle.radius_m / res, vehicle.tracking_m / res, settings.margin_cost)
 
 
-def _open_way_out(blocked: np.ndarray, grid: GridMap, start: tuple[int, int], radius_m: float) -> None:
+def open_way_out(blocked: np.ndarray, grid: GridMap, start: tuple[int, int], radius_m: float) -> None:
     """A rover already inside the clearance zone (drifted there, or an obstacle appeared beside
     it) may drive out: free cells within one clearance of it are opened, obstacles stay shut.
     Its own cell is open even if marked an obstacle: its centre is there (after a collision,
@@ -193,7 +193,7 @@ def plan_route(
     turn_cells = turn_cost_m / grid.resolution
     turns = turn_costs(settings, vehicle, grid.resolution)
     blocked = planning_grid(grid, vehicle.radius_m)
-    _open_way_out(blocked, grid, start, vehicle.radius_m)
+    open_way_out(blocked, grid, start, vehicle.radius_m)
     for goal in goals:
         if blocked[goal[1], goal[0]]:
             raise NoRouteError(f"goal {_place(goal)} is within the rover's clearance of an obstacle (vehicle.radius_m)")

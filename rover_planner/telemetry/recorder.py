@@ -109,13 +109,16 @@ def part_path(path: Path, part: int) -> Path:
 
 
 def topic_schema(topic: str) -> tuple[str, bytes]:
-    """The schema name and JSON Schema of one of the topics `publish` takes (Foxglove's or /planner/events).
+    """The schema name and JSON Schema of one of the topics `publish` takes (Foxglove's or /planner/events); a
+    fleet's rover publishes the same topics under /fleet/<name>.
 
-    >>> topic_schema("/vehicle/fix")[0]
-    'foxglove.LocationFix'
+    >>> topic_schema("/vehicle/fix")[0], topic_schema("/fleet/r2/vehicle/pose")[0]
+    ('foxglove.LocationFix', 'foxglove.PoseInFrame')
     """
     if topic == EVENTS_TOPIC:
         return EVENTS_SCHEMA, json.dumps(_EVENTS_JSON_SCHEMA).encode()
+    if topic.startswith("/fleet/"):
+        topic = "/" + topic.split("/", 3)[3]
     name = FOXGLOVE_SCHEMAS[topic]
     return name, foxglove_schema(name)
 

@@ -35,11 +35,15 @@ GRID_EVERY_S = 1.0
 
 
 class RunLog:
-    """Publishes a run's poses, grid, routes, obstacles and events to `recorder` (None: nowhere)."""
+    """Publishes a run's poses, grid, routes, obstacles and events to `recorder` (None: nowhere). A fleet's
+    rover (`rover`: its name) publishes under `/fleet/<name>/` (its /vehicle/pose as /fleet/<name>/vehicle/pose),
+    its events on the one events topic with its name."""
 
-    def __init__(self, recorder: Recorder | None, mission: Mission) -> None:
+    def __init__(self, recorder: Recorder | None, mission: Mission, rover: str | None = None) -> None:
         self.recorder = recorder
         self.mission = mission
+        self.rover = rover
+        self.prefix = f"/fleet/{rover}" if rover else ""
         self.routes = 0
         self._clock: Callable[[], float] = time.monotonic  # what the grid's once a second counts (use_clock)
         self._grid_t = -math.inf  # `clock()` of the last grid written
@@ -69,8 +73,8 @@ class RunLog:
         if rec is None:
             return
         t = time.time_ns()
-        rec.publish("/vehicle/fix", fox.location_fix(t, lat, lon, alt, heading), t)
-        rec.publish("/vehicle/pose", fox.pose_in_frame(t, east, north, heading), t)
+        rec.publish(self.prefix + "/vehicle/fix", fox.location_fix(t, lat, lon, alt, heading), t)
+        rec.publish(self.prefix + "/vehicle/pose", fox.pose_in_frame(t, east, north, heading), t)
         if self._pending_grid is not None and self._clock() - self._grid_t >= GRID_EVERY_S:
             self._write_grid(self._pending_grid, t)
 
@@ -92,7 +96,8 @@ class RunLog:
         assert self.recorder is not None
         self._grid_t = self._clock()
         self._pending_grid = None
-        self.recorder.publish("/map", fox.occupancy_grid(t, known, self.mission.grid.resolution), t)
+        self.recorder.publish(self.prefix + "/map", fox.occupancy_grid(t, known, self.mission.grid.resolution),
+                              t)
 
     def route(self, cells: np.ndarray, waypoints: np.ndarray) -> None:
         """A new plan: the path (cells) and the waypoints (cells) as a scene entity and as GeoJSON."""
@@ -101,15 +106,17 @@ class RunLog:
             return
         t = time.time_ns()
         res = self.mission.grid.resolution
-        rec.publish("/route", fox.route_scene(t, self.routes, (cells + 0.5) * res, (waypoints + 0.5) * res), t)
+        scene = fox.route_scene(t, self.routes, (cells + 0.5) * res, (waypoints + 0.5) * res)
+        rec.publish(self.prefix + "/route", scene, t)
         points = geo.cells_to_geo(self.mission.origin, waypoints, res)
-        rec.publish("/route/geojson", fox.route_geojson([(p.lat, p.lon) for p in points], self.routes), t)
+        rec.publish(self.prefix + "/route/geojson", fox.route_geojson([(p.lat, p.lon) for p in points], self.routes),
+                    t)
         self.routes += 1
 
     def obstacles(self, points_en: np.ndarray) -> None:
         if self.recorder is not None and len(points_en):
             t = time.time_ns()
-            self.recorder.publish("/obstacles", fox.point_cloud(t, points_en), t)
+            self.recorder.publish(self.prefix + "/obstacles", fox.point_cloud(t, points_en), t)
 
     def event(self, kind: str, level: str, text: str, **figures: Any) -> None:
         """A planner event: a foxglove.Log line for people, its figures on /planner/events for analysis."""
@@ -117,8 +124,9 @@ class RunLog:
         if rec is None:
             return
         t = time.time_ns()
-        rec.publish("/planner/log", fox.log_entry(t, level, text), t)
-        rec.publish(EVENTS_TOPIC, {"kind": kind, "message": text, **figures}, t)
+        rec.publish("/planner/log", fox.log_entry(t, level, f"{self.rover}: {text}" if self.rover else text), t)
+        rover = {"rover": self.rover} if self.rover else {}
+        rec.publish(EVENTS_TOPIC, {"kind": kind, "message": text, **rover, **figures}, t)
 
 
 def _version(dist: str) -> str:

@@ -1,0 +1,637 @@
+"""A fleet driven over MAVLink: every rover of a fleet mission on its own link, executed in the order of
+the plan's action dependency graph rather than by its clock (planning/action_graph.py, Hönig et al. 2019).
+
+Each rover has a MissionRun of its own (`FleetRover`), in a thread of its own, on a link of its own (the
+simulated fleet: one UDP port per rover, as ArduPilot SITL's instances). Its mission goes up only as far
+along its timed route as the graph lets it go now: to the cell before the first step that waits for an
+arrival of another rover that has not happened. As the others arrive, the mission is extended (items
+appended: the items the vehicle is driving keep their numbers, so ArduPilot's change detector restarts
+the same command), once the rover is within its stopping distance and an upload's drive of the end of
+what it holds; a rover that stopped at that end ("Mission Complete") is started again at the first new
+item (HOLD, DO_SET_MISSION_CURRENT, AUTO). A rover has arrived in a cell of its route when its reported
+position has passed the cell's centre (ARRIVE_M), in order.
+
+What the rovers know of each other (`FleetBoard`) is the same on any machine when the links are
+lock-stepped: each entry is stamped with its rover's link clock as it was handled, and a rover reads only
+entries stamped before the grant answer it had before its last one. The simulator answers every rover's
+grant at the same ticks and goes past one only when all have granted again, which each does only after
+handling all its frames up to it; so every entry a read may see was written before it, and no read waits.
+(A free-running or real fleet reads the latest.)
+
+Rovers see each other: lidar points within another rover's footprint (and SEEN_MARGIN_M) of where it
+was reported are not obstacles. The distance between every two rovers is watched from their reports,
+whatever the autopilot: each spell closer than their radii is reported as it begins.
+
+When a rover's route crosses an obstacle its lidar found (or it bumps into something), the fleet plans
+again: every rover HOLDs (acknowledged) and reports where it stopped; once all have, the first rover
+plans the fleet from there, on the union of what all of them have found, and every rover drives its new
+route from its first item.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rover_planner.common.errors import LinkLostError, MissionTransferError, NoRouteError, RoverPlannerError
+from rover_planner.mavlink.lockstep import GRANT, pause
+from rover_planner.mavlink.mission_protocol import mission_items
+from rover_planner.mavlink.vehicle_commands import ROVER_MODES, set_mode
+from rover_planner.mission.geo import GeoPoint, cells_to_geo
+from rover_planner.mission.plan import home_point
+from rover_planner.mission.schema import Mission
+from rover_planner.operations.drive import STARTED_SIMULATOR_WAIT_S, DriveOptions, vehicle_link
+from rover_planner.operations.mission_runner import (
+    ENDED_EARLY_LIMIT,
+    MissionRoute,
+    MissionRun,
+    RunSummary,
+    known_grid,
+    progress_line,
+)
+from rover_planner.operations.sitl_process import SitlProcess
+from rover_planner.planning.action_graph import ActionGraph, action_graph
+from rover_planner.planning.fleet import FleetMember, FleetPlan, TimedRoute, plan_fleet
+from rover_planner.planning.grid import inflate
+from rover_planner.planning.route import turning_point_indices
+from rover_planner.planning.settings import PlannerSettings
+from rover_planner.telemetry.run_log import RunLog
+
+GAP_M = 0.3  # clearance planned between two footprints (fleet.py's gap_m), for the vehicles' tracking error
+SEEN_MARGIN_M = 0.15  # lidar points this far beyond another rover's footprint are still that rover
+LOOKAHEAD = 8  # cells ahead of the last one reached where the next arrival is looked for
+ARRIVE_M = 0.05  # a rover has arrived in a cell when its centre is no further than this short of the cell's
+UPLOAD_S = 1.0  # what an extension's upload is reckoned to take (the rover drives on meanwhile)
+STANDBY_S = 0.1  # a rover done (or waiting for the others) lets this much of its link's time pass per look
+SETTLE_M_S = 0.05  # a rover stopped for a fleet replan: slower than this
+
+
+class FleetStopped(RoverPlannerError):
+    """Another rover of the fleet failed: this one stops too."""
+
+    exit_code = 4
+
+
+@dataclass
+class FleetBoard:
+    """What the rovers of a fleet tell each other, stamped with the teller's link clock (module docstring).
+
+    Attributes:
+        names (list[str]): the rovers, in the mission's order.
+        stepped (bool): the links are lock-stepped (reads filter by stamp).
+    """
+
+    names: list[str]
+    stepped: bool
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    entries: dict[tuple[int, str], list[tuple[float, Any]]] = field(default_factory=dict)
+    failed: str | None = None  # the first rover's error: every rover stops
+    finished: set[int] = field(default_factory=set)  # rovers done with their goals
+
+    def post(self, rover: int, kind: str, stamp: float, value: Any) -> None:
+        """Rover `rover` says `value` of `kind` at its link's time `stamp`."""
+        with self.lock:
+            self.entries.setdefault((rover, kind), []).append((stamp, value))
+
+    def read(self, rover: int, kind: str, before: float, default: Any = None) -> Any:
+        """What rover `rover` last said of `kind` with a stamp before `before` (any, when not stepped)."""
+        with self.lock:
+            said = self.entries.get((rover, kind), [])
+            for stamp, value in reversed(said):
+                if not self.stepped or stamp < before:
+                    return value
+        return default
+
+    def fail(self, text: str) -> None:
+        with self.lock:
+            self.failed = self.failed or text
+
+
+@dataclass
+class FleetSummary:
+    """The fleet's figures: one RunSummary per rover (in the mission's order) and the fleet's."""
+
+    names: list[str]
+    rovers: list[RunSummary]
+    waits_s: list[float]  # per rover: seconds stopped at the end of its mission, waiting for others
+    planned_sum_s: float  # the plan's sum of travel times, and its lower bound (each rover alone)
+    lower_bound_s: float
+    planning_ms: float  # the fleet plans (first and replans)
+    fleet_replans: int
+    rover_violations: int  # spells of two rovers closer than their radii
+    min_rover_gap_m: float | None  # the least distance between two footprints seen, when under GAP_M
+    wall_s: float = 0.0
+
+    @property
+    def makespan_s(self) -> float:
+        return max(s.travel_s for s in self.rovers)
+
+    @property
+    def sum_s(self) -> float:
+        return sum(s.travel_s for s in self.rovers)
+
+
+class FleetRover(MissionRun):
+    """One rover of a fleet: a MissionRun whose route is its part of the fleet plan, uploaded as far as the
+    action dependency graph lets it go, and whose replans are the fleet's (module docstring)."""
+
+    def __init__(self, index: int, fleet: Fleet, conn: Any, vehicle: Any, mission: Mission,
+                 settings: PlannerSettings, **options: Any) -> None:
+        super().__init__(conn, vehicle, mission, settings, fleet.known.copy(), **options)
+        self.index, self.fleet, self.board = index, fleet, fleet.board
+        self.name = fleet.board.names[index]
+        self.epoch = 0  # the fleet plan this rover drives
+        self.acks: list[float] = [0.0, 0.0]  # its link's last two grant answers (seconds)
+        self.waits_s = 0.0
+        self._wait_mark: float | None = None  # when it last stood waiting at the end of its mission
+        self.spells: dict[int, list[float]] = {}  # other rover -> [start s, least gap m] while too close
+        self.replan_asked = False
+        self._take(fleet.plan.routes[index], fleet.graph)
+
+    # --- the route and its mission ------------------------------------------------------------
+
+    def _take(self, route: TimedRoute, graph: ActionGraph) -> None:
+        """Drive `route` (of the fleet plan `graph` came from) from its start."""
+        self.cells = np.asarray(route.cells, dtype=np.int64)
+        self.graph = graph
+        self.at = 0  # index of the last cell of the route it has arrived in
+        self.limit = 0  # the last cell its mission reaches
+        self.turns = set(turning_point_indices(self.cells).tolist())
+        self.goal_cells = {len(self.cells) - 1}
+        k = 0
+        for goal in self.goals:
+            hits = np.nonzero((self.cells[k:] == np.array(goal)).all(axis=1))[0]
+            if len(hits):
+                k += int(hits[0])
+                self.goal_cells.add(k)
+        self.route = None
+
+    def _before(self) -> float:
+        """Entries of the others this rover may read: those stamped before this (module docstring)."""
+        return self.acks[0]
+
+    def _open_limit(self) -> int:
+        """The last cell of its route the graph lets this rover reach now."""
+        reached = [self.at if a == self.index else self._at_of(a) for a in range(len(self.board.names))]
+        k = self.limit
+        while k + 1 < len(self.cells) and self.graph.ready(self.index, k + 1, reached):
+            k += 1
+        return k
+
+    def _at_of(self, rover: int) -> int:
+        """The last cell of its route another rover has arrived in, of the plan this one drives (0: it has not
+        said so yet, so it stands at that plan's start)."""
+        epoch, at = self.board.read(rover, "at", self._before(), (self.epoch, 0))
+        return at if epoch == self.epoch else 0
+
+    def plan_and_upload(self) -> None:
+        """Upload the route as far as the graph lets it go (at the start, on a new fleet plan, and when the
+        vehicle is found not to hold what it should)."""
+        self._upload_to(max(self._open_limit(), self.limit), again=True)
+
+    def _upload_to(self, limit: int, again: bool = False) -> None:
+        """Upload the mission to cell `limit` (items appended to what the vehicle holds); `again`: also when
+        that adds no item."""
+        # A rover that may not move yet gets its own cell as its one waypoint: reached at once, its mission is
+        # complete, and it stands in AUTO until the graph lets it go on (a mission of home alone cannot be AUTO).
+        marks = [0, 0] if self.route is None else list(self.route.marks)
+        if len(marks) > 2 and marks[-1] not in self.turns | self.goal_cells and not self.complete:
+            # The end it drives to is only where the graph stopped it: moved on along the same line, not a new
+            # item behind it, since a chain of short legs lets no autopilot see the stop coming (AR_WPNav looks
+            # one leg ahead) and it overshoots into cells not yet free.
+            marks.pop()
+        last = self.cells[marks[-1]]
+        for k in sorted({*(t for t in self.turns if marks[-1] < t <= limit),
+                         *(g for g in self.goal_cells if marks[-1] < g <= limit), limit}):
+            if k > marks[-1] and not (self.cells[k] == last).all():
+                marks.append(k)
+                last = self.cells[k]
+        self.limit = limit
+        if self.route is not None and marks == list(self.route.marks) and not again:
+            return
+        self.route = MissionRoute(self.cells, np.array(marks))
+        self.log.route(self.cells, self.cells[marks])
+        points = cells_to_geo(self.mission.origin, self.cells[marks[1:]], self.res)
+        self.items = mission_items(home_point(self.mission), [GeoPoint(p.lat, p.lon, 0.0) for p in points],
+                                   self.vehicle.ardupilot)
+        report = self.client.upload(self.items, patience_s=self.ready_timeout_s if self.summary.uploads == 0
+                                    else 0.0)
+        self.summary.uploads += 1
+        end = "its last goal" if limit == len(self.cells) - 1 else f"cell {limit} of {len(self.cells) - 1}"
+        self.log.event("upload", "info", f"uploaded {report.items} items, to {end} ({report.retries} retries) in "
+                       f"{report.seconds:.2f} s", items=report.items, retries=report.retries,
+                       seconds=report.seconds, bytes=report.bytes, limit=limit)
+
+    def _start_route(self, fresh: bool = False) -> None:
+        """The mission from its first item not yet reached (item 1 on a new route)."""
+        self._resume_at(self._next_item(), fresh)
+
+    def _next_item(self) -> int:
+        assert self.route is not None
+        later = np.nonzero(self.route.marks > self.at)[0]
+        return int(later[0]) if len(later) else len(self.route.marks) - 1
+
+    def _resume_at(self, seq: int, leave_auto: bool = True) -> None:
+        """Drive on from item `seq`: out of AUTO first where the vehicle stands at the end of its mission (AUTO
+        again would change nothing), the item made current, AUTO."""
+        leave = self.mode == ROVER_MODES["AUTO"] and (leave_auto or self.complete)
+        if leave:
+            set_mode(self.conn, self.vehicle, "HOLD")
+            self.mode = ROVER_MODES["HOLD"]
+        self.client.set_current(seq)
+        self.complete = False
+        if self.started_s is not None and self.armed:
+            set_mode(self.conn, self.vehicle, "AUTO")
+            self.mode = ROVER_MODES["AUTO"]
+
+    def _ended_early(self) -> None:
+        """The vehicle stopped at the end of its mission: the end of what the graph let it have (it waits), an
+        end since extended (it goes on at the first new item), or short of that end (an autopilot counts a
+        waypoint reached once past the line through it square to the leg, and a leg restarted from where
+        the rover stood can have that line behind it): the last item again, a few times at most."""
+        assert self.route is not None
+        if self.current < len(self.route.marks) - 1:
+            self._resume_at(self.current + 1)
+        elif self.position is not None and self._arrived() < self.limit:
+            self.ended_early += 1
+            if self.ended_early > ENDED_EARLY_LIMIT:
+                raise MissionTransferError(f"{self.name}: vehicle {self.vehicle.sysid} ended its mission "
+                                           f"{ENDED_EARLY_LIMIT + 1} times short of its end")
+            self._notice("mission_ended", f"vehicle {self.vehicle.sysid} ended its mission short of its last item: "
+                         "that item again")
+            self._resume_at(self.current)
+
+    def _extend(self) -> None:
+        """Extend the mission when the graph lets the rover go further and it is near the end of what it holds
+        (or the rest of the route is open)."""
+        if self.route is None or self.limit >= len(self.cells) - 1:
+            return
+        limit = self._open_limit()
+        if limit <= self.limit:
+            return
+        v = self.mission.vehicle
+        if limit < len(self.cells) - 1 and self.position is not None:
+            end = (self.cells[self.limit] + 0.5) * self.res
+            near = v.speed_m_s ** 2 / (2 * v.accel_m_s2) + v.speed_m_s * UPLOAD_S + v.radius_m
+            if math.dist(end.tolist(), self.position) > near and not self.complete:
+                return
+        self._upload_to(limit)
+        if self.complete:
+            self._ended_early()
+
+    # --- following -----------------------------------------------------------------------------
+
+    def observe(self, msg: Any) -> None:
+        if msg.get_srcSystem() == self.vehicle.sysid:
+            kind = msg.get_type()
+            if kind == "COMMAND_ACK" and msg.command == GRANT and getattr(self.conn, "lockstep", None) is not None:
+                self.acks = [self.acks[1], self.clock()]
+            elif kind == "STATUSTEXT" and msg.text.startswith("collision at") and " with vehicle " in msg.text:
+                # Another rover, not an obstacle: nothing to mark on the map; the fleet plans again.
+                self.summary.collisions += 1
+                self.log.event("collision", "error", f"{self.name}: {msg.text}", rover=True)
+                self.collided = not self.done
+                return
+        super().observe(msg)
+
+    def _position(self, msg: Any) -> None:
+        super()._position(msg)
+        if self.position is None:
+            return
+        now = self.clock()
+        self.board.post(self.index, "pos", now, (*self.position, *self.velocity, self.position_t))
+        self.at = max(self.at, self._arrived())
+        self.board.post(self.index, "at", now, (self.epoch, self.at))
+        waiting = self.complete and not self.done
+        if waiting and self._wait_mark is not None:
+            self.waits_s += max(self.sim_time_s - self._wait_mark, 0.0)
+        self._wait_mark = self.sim_time_s if waiting else None
+        self._watch_others()
+
+    def _arrived(self) -> int:
+        """The last cell of the route the rover has arrived in: in order, each passed (its centre no more than
+        ARRIVE_M ahead along the move into it, within a cell of the line) or, where the mission ends, reached
+        (WP_RADIUS, where ArduPilot stops)."""
+        assert self.position is not None
+        p = np.array(self.position)
+        at = self.at
+        for j in range(self.at + 1, min(self.at + LOOKAHEAD, len(self.cells))):
+            centre = (self.cells[j] + 0.5) * self.res
+            move = (self.cells[j] - self.cells[j - 1]).astype(float)
+            move /= np.hypot(*move)
+            off = p - centre
+            along, across = float(off @ move), abs(float(move[0] * off[1] - move[1] * off[0]))
+            if along < -ARRIVE_M or across > self.res:
+                break
+            at = j
+        if self.complete and math.dist(((self.cells[self.limit] + 0.5) * self.res).tolist(), self.position) <= \
+                self.mission.vehicle.acceptance_radius_m(self.res) + ARRIVE_M:
+            at = max(at, self.limit)
+        return at
+
+    def _status(self) -> str:
+        to_goal = "done" if self.done else "-"
+        if self.position is not None and self.goals:
+            gx, gy = ((c + 0.5) * self.res for c in self.goals[-1])
+            to_goal = f"{math.hypot(gx - self.position[0], gy - self.position[1]):.0f} m"
+        waiting = " waits" if self.complete and not self.done else ""
+        return f"{self.name} {to_goal}{waiting}"
+
+    def _watch_others(self) -> None:
+        """Each spell of this rover and a later one of the fleet closer than their radii: reported as it begins
+        (by the rover of the two first in the mission), whatever the autopilot."""
+        assert self.position is not None
+        for j in range(self.index + 1, len(self.board.names)):
+            said = self.board.read(j, "pos", self._before())
+            if said is None:
+                continue
+            there = _carried(said, self.position_t)
+            gap = math.dist(there, self.position) - self.mission.vehicle.radius_m - self.fleet.radii[j]
+            if gap < GAP_M:
+                self.fleet.least_gap(gap)
+            spell = self.spells.get(j)
+            if gap < 0 and spell is None:
+                self.spells[j] = [self.sim_time_s, gap]
+                self.fleet.violations += 1
+                self._notice("rover_clearance", f"{self.name} and {self.board.names[j]} within {-gap:.2f} m of "
+                             f"touching: {math.dist(there, self.position):.2f} m apart", "error", other=j, gap_m=gap)
+            elif gap >= 0 and spell is not None:
+                del self.spells[j]
+
+    def _on_others(self, points: np.ndarray, t: float) -> np.ndarray:
+        out = np.zeros(len(points), dtype=bool)
+        for j in range(len(self.board.names)):
+            if j == self.index or not len(points):
+                continue
+            said = self.board.read(j, "pos", self._before(), self.fleet.starts[j])
+            x, y = _carried(said, t)
+            out |= np.hypot(points[:, 0] - x, points[:, 1] - y) < self.fleet.radii[j] + SEEN_MARGIN_M
+        return out
+
+    def act(self) -> None:
+        if self.board.failed is not None:
+            raise FleetStopped(f"{self.name} stops: {self.board.failed}")
+        if self.link_lost:
+            return
+        if (self.blocked or self.collided) and not self.done:
+            self.blocked = self.collided = False
+            if not self.replan_asked:
+                self.replan_asked = True
+                self.board.post(self.index, "replan", self.clock(), self.epoch + 1)
+                self.log.event("fleet_replan", "info", f"{self.name}: its route crosses what it found: the fleet "
+                               "plans again")
+        if self._replan_wanted():
+            self._fleet_replan()
+            return
+        super().act()
+        if not self.link_lost and self.recover_why is None:
+            self._extend()
+
+    # --- the fleet's replans -------------------------------------------------------------------
+
+    def _replan_wanted(self) -> bool:
+        return any(self.board.read(j, "replan", self._before(), 0) > self.epoch or
+                   (j == self.index and self.replan_asked) for j in range(len(self.board.names)))
+
+    def _fleet_replan(self) -> None:
+        """Stop, say where, and drive the fleet's new plan once there is one (the first rover makes it)."""
+        epoch = self.epoch + 1
+        set_mode(self.conn, self.vehicle, "HOLD", timeout_s=0.1, retries=20)
+        self.mode = ROVER_MODES["HOLD"]
+        deadline = self.clock() + self.mission.vehicle.speed_m_s / self.mission.vehicle.accel_m_s2 + 2.0
+        while math.hypot(*self.velocity) > SETTLE_M_S and self.clock() < deadline:
+            pause(self.conn, STANDBY_S)
+        self._fresh_position()
+        # A rover done stays where it stands, unless the fleet needs it out of the way for a while.
+        self.board.post(self.index, "stopped", self.clock(), (epoch, self._here(), self.heading,
+                                                             list(self.goals) or [self._here()],
+                                                             self.known.copy()))
+        plan, graph, known = self._await(lambda: self._new_plan(epoch))
+        self.epoch, self.replan_asked = epoch, False
+        self.summary.replans += 1
+        self.known |= known
+        self.inflated = inflate(self.known, self.mission.vehicle.radius_m / self.res)
+        route = plan.routes[self.index]
+        if self.done and len(route.cells) > 1:
+            self.goals = [tuple(int(c) for c in route.cells[-1])]  # it makes way, and comes back
+            with self.board.lock:
+                self.board.finished.discard(self.index)
+            self.log.event("make_way", "info", f"{self.name}: done, but in the way: it makes way and comes back")
+        self._take(route, graph)
+        if self.done:
+            return
+        self.plan_and_upload()
+        self._start_route(fresh=True)
+
+    def _new_plan(self, epoch: int) -> tuple[FleetPlan, ActionGraph, np.ndarray] | None:
+        """The fleet's plan for `epoch`, its graph and what the fleet knows, once made: the first rover makes
+        it, when every rover has stopped."""
+        if self.index == 0:
+            stops = [self.board.read(j, "stopped", self._before()) for j in range(len(self.board.names))]
+            if any(s is None or s[0] != epoch for s in stops):
+                return None
+            made = self.fleet.replan(stops)
+            self.board.post(0, "plan", self.clock(), (epoch, made))
+            return made
+        said = self.board.read(0, "plan", self._before())
+        return said[1] if said is not None and said[0] == epoch else None
+
+    def _await(self, ready: Callable[[], Any]) -> Any:
+        """Let the link's time pass (granting it, handling what comes) until `ready()` gives something."""
+        deadline = time.monotonic() + self.timeout_s
+        while time.monotonic() < deadline:
+            if self.board.failed is not None:
+                raise FleetStopped(f"{self.name} stops: {self.board.failed}")
+            got = ready()
+            if got is not None:
+                return got
+            pause(self.conn, STANDBY_S)
+        raise LinkLostError(f"{self.name}: the fleet did not plan again within {self.timeout_s:g} s")
+
+    # --- the whole drive -----------------------------------------------------------------------
+
+    def drive(self) -> RunSummary:
+        """Start, drive its part of the plan to its last goal, then stand by (its link granted, replans
+        joined) until every rover is done."""
+        wall0 = time.monotonic()
+        self.start()
+        self.last_heartbeat = self.clock()
+        while True:
+            if not self.follow(self.timeout_s):
+                raise LinkLostError(f"{self.name} did not finish within {self.timeout_s:g} s")
+            if not self.summary.wall_s:  # the first time its goals are done (not back from making way)
+                self.finish(wall0)
+                self._line(f"goals reached in {self.summary.travel_s:.1f} s, waited {self.waits_s:.1f} s")
+            self.show(self._status())
+            with self.board.lock:
+                self.board.finished.add(self.index)
+            if self._await(self._standing_by) == "all done":
+                return self.summary
+
+    def _standing_by(self) -> str | None:
+        """Done: joins the fleet's replans; "all done" once every rover is, "again" when a replan has it make
+        way for others."""
+        if self._replan_wanted():
+            self._fleet_replan()
+        if not self.done:
+            return "again"
+        return "all done" if len(self.board.finished) == len(self.board.names) else None
+
+
+def _carried(said: tuple[float, float, float, float, float], t: float) -> tuple[float, float]:
+    """Where a rover that said (east, north, v east, v north, at time) is at time `t`, by its velocity."""
+    x, y, vx, vy, t0 = said
+    return x + vx * (t - t0), y + vy * (t - t0)
+
+
+class Fleet:
+    """The fleet's shared state: its plan and graph, what the planner knows, the board, the figures."""
+
+    def __init__(self, mission: Mission, known: np.ndarray, settings: PlannerSettings, stepped: bool) -> None:
+        self.mission = mission
+        self.settings = settings
+        self.known = known
+        self.known_now = known.copy()
+        self.radii = [v.vehicle.radius_m for v in mission.fleet]
+        res = mission.grid.resolution
+        # Where each rover is before it has said so: at its start, still.
+        self.starts = [((v.start[0] + 0.5) * res, (v.start[1] + 0.5) * res, 0.0, 0.0, 0.0) for v in mission.fleet]
+        self.board = FleetBoard([v.name for v in mission.fleet], stepped)
+        self.planning_ms = 0.0
+        self.violations = 0
+        self.replans = 0
+        self.min_gap: float | None = None
+        self._gap_lock = threading.Lock()
+        members = [FleetMember(v.name, v.start, tuple(v.goals), v.start_heading, v.vehicle) for v in mission.fleet]
+        self.plan = self._plan(members)
+        self.first = self.plan
+
+    def _plan(self, members: list[FleetMember]) -> FleetPlan:
+        plan = plan_fleet(self.known_now, self.mission.grid.resolution, members,
+                          connectivity=self.settings.connectivity, gap_m=GAP_M)
+        self.planning_ms += plan.planning_s * 1000.0
+        self.graph = action_graph(plan, GAP_M)
+        return plan
+
+    def replan(self, stops: list[Any]) -> tuple[FleetPlan, ActionGraph, np.ndarray]:
+        """The fleet planned again from where every rover stopped (each stop: epoch, cell, heading, goals left,
+        what it knows), on what all of them know; the plan, its graph and that grid."""
+        for _, _, _, _, known in stops:
+            self.known_now |= known
+        members = [FleetMember(v.name, cell, tuple(goals), heading, v.vehicle)
+                   for v, (_, cell, heading, goals, _) in zip(self.mission.fleet, stops, strict=True)]
+        self.replans += 1
+        self.plan = self._plan(members)
+        return self.plan, self.graph, self.known_now.copy()
+
+    def least_gap(self, gap: float) -> None:
+        with self._gap_lock:
+            self.min_gap = gap if self.min_gap is None else min(self.min_gap, gap)
+
+
+def drive_fleet(mission: Mission, mission_path: Path, settings: PlannerSettings, known: str, log: RunLog,
+                options: DriveOptions = DriveOptions(), show: Callable[[str], None] | None = None) -> FleetSummary:
+    """Plan the fleet, start the bundled simulator with every rover of it, and drive each to its last goal
+    in the order of the plan; raises the first rover's error (every rover is told to HOLD)."""
+    wall0 = time.monotonic()
+    stepped = options.speedup is None
+    fleet = Fleet(mission, known_grid(mission, known), settings, stepped)
+    n = len(mission.fleet)
+    log.event("fleet_plan", "info", f"fleet of {n} planned ({fleet.plan.method}) in {fleet.planning_ms:.0f} ms: sum "
+              f"{fleet.plan.sum_s:.1f} s, makespan {fleet.plan.makespan_s:.1f} s, lower bound "
+              f"{fleet.plan.lower_bound_s:.1f} s, {fleet.graph.edges} dependencies",
+              sum_s=fleet.plan.sum_s, makespan_s=fleet.plan.makespan_s, lower_bound_s=fleet.plan.lower_bound_s)
+    sitl = SitlProcess(mission_path, options.speedup, list(options.sitl_args), signing_key=options.signing_key,
+                       vehicles=n)
+    summaries: list[RunSummary | None] = [None] * n
+    rovers: list[FleetRover | None] = [None] * n
+    errors: list[BaseException | None] = [None] * n
+    threads: list[threading.Thread] = []
+
+    def alive() -> bool:
+        return sitl.exited() is None
+
+    out = show or progress_line
+    status = [""] * n
+    lock = threading.Lock()
+
+    def shown(i: int) -> Callable[[str], None]:
+        """Rover i's lines, each once and with its name; its progress goes into the fleet's one line."""
+        def say(text: str) -> None:
+            with lock:
+                if text.endswith("\n"):
+                    name = mission.fleet[i].name
+                    out(text if text.startswith(f"{name}:") else f"{name}: {text}")
+                else:
+                    status[i] = text
+        return say
+
+    def one(i: int) -> None:
+        v = mission.fleet[i]
+        conn = None
+        try:
+            conn, vehicle = vehicle_link(sitl.urls[i], options.gcs_sysid, max(options.wait_s, STARTED_SIMULATOR_WAIT_S),
+                                         log.recorder, options.signing_key, stepped, alive, name=f"vehicle{v.sysid}")
+            rover = rovers[i] = FleetRover(i, fleet, conn, vehicle, mission.rover(i), settings,
+                                           timeout_s=options.timeout_s, alive=alive, show=shown(i),
+                                           log=RunLog(log.recorder, mission.rover(i), v.name),
+                                           ready_timeout_s=options.ready_timeout_s,
+                                           arm_timeout_s=options.arm_timeout_s)
+            summaries[i] = rover.drive()
+        except BaseException as e:  # raised again by the caller, once every rover has stopped
+            errors[i] = e
+            fleet.board.fail(f"{v.name}: {e}" if not isinstance(e, FleetStopped) else str(e))
+            if rovers[i] is not None:
+                rovers[i].hold()  # type: ignore[union-attr]
+            with fleet.board.lock:
+                fleet.board.finished.add(i)
+            # Keep granting this rover's time until the others have stopped theirs (else the fleet's clock stops).
+            while conn is not None and len(fleet.board.finished) < n and alive():
+                pause(conn, STANDBY_S)
+        finally:
+            if conn is not None:
+                conn.close()
+
+    try:
+        sitl.wait_ready()
+        if len(sitl.urls) < n:
+            sitl.stop()
+            raise LinkLostError(f"the simulator did not start its {n} rovers: {sitl.error()}")
+        threads += [threading.Thread(target=one, args=(i,), name=f"rover-{mission.fleet[i].name}", daemon=True)
+                    for i in range(n)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            while t.is_alive():
+                t.join(0.5)
+                with lock:
+                    out("  ".join(x for x in status if x))
+    except KeyboardInterrupt:
+        fleet.board.fail("interrupted (Ctrl-C)")
+        for t in threads:
+            t.join(5.0)
+        log.event("interrupted", "warning", "interrupted (Ctrl-C); every rover is told to HOLD")
+        raise
+    finally:
+        sitl.stop()
+    first = next((e for e in errors if e is not None and not isinstance(e, FleetStopped)), None) or \
+        next((e for e in errors if e is not None), None)
+    if first is not None:
+        log.event("error", "error", str(first))
+        raise first
+    done = [s for s in summaries if s is not None]
+    if len(done) < n:
+        raise NoRouteError("the fleet's drive ended with rovers unaccounted for")
+    result = FleetSummary([v.name for v in mission.fleet], done, [r.waits_s for r in rovers if r is not None],
+                          fleet.first.sum_s, fleet.first.lower_bound_s, fleet.planning_ms,
+                          fleet.replans, fleet.violations, fleet.min_gap,
+                          time.monotonic() - wall0)
+    log.event("done", "info", f"fleet done: makespan {result.makespan_s:.1f} s, sum {result.sum_s:.1f} s")
+    return result

@@ -82,3 +82,17 @@ def test_four_rovers_cross_one_intersection_and_do_it_the_same_way_twice(tmp_pat
     assert first.sum_s >= first.lower_bound_s > 0
     second = _drive(path)
     assert _figures(second) == _figures(first)  # lock-stepped: the same drive, rover by rover
+
+
+def test_ten_rovers_in_the_warehouse_at_10_percent_loss_reach_every_goal_the_same_way_twice():
+    path = MISSIONS / "warehouse_fleet10.yaml"
+    mission = load_mission(str(path))
+    impaired = {"sitl_args": ("--loss", "0.1", "--seed", "3")}
+    first = _drive(path, **impaired)
+    for rover, s in zip(mission.fleet, first.rovers, strict=True):
+        assert set(rover.goals) <= set(s.waypoints_reached), (rover.name, rover.goals, s.waypoints_reached)
+        assert s.collisions == 0 and s.clearance_violations == 0, rover.name
+    assert first.rover_violations == 0
+    assert first.min_rover_gap_m is None or first.min_rover_gap_m > 0
+    second = _drive(path, **impaired)
+    assert _figures(second) == _figures(first)

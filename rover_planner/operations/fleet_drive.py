@@ -162,6 +162,7 @@ class FleetRover(MissionRun):
         self.cells = np.asarray(route.cells, dtype=np.int64)
         self.graph = graph
         self.at = 0  # index of the last cell of the route it has arrived in
+        self._ended_at = -1  # where it stood when its mission last ended short of what it holds
         self.limit = 0  # the last cell its mission reaches
         self.turns = set(turning_point_indices(self.cells).tolist())
         self.goal_cells = {len(self.cells) - 1}
@@ -252,21 +253,26 @@ class FleetRover(MissionRun):
             self.mode = ROVER_MODES["AUTO"]
 
     def _ended_early(self) -> None:
-        """The vehicle stopped at the end of its mission: the end of what the graph let it have (it waits), an
-        end since extended (it goes on at the first new item), or short of that end (an autopilot counts a
-        waypoint reached once past the line through it square to the leg, and a leg restarted from where
-        the rover stood can have that line behind it): the last item again, a few times at most."""
+        """The vehicle stopped at the end of its mission: the end of what the graph let it have (it waits), or
+        short of what the mission now holds: it goes on at the first item it has not arrived at. That is the
+        next item when the mission was extended after it stopped; the same one again when it stopped at an
+        end since moved on, or short of the end (an autopilot counts a waypoint reached once past the line
+        through it square to the leg, and a leg restarted from where the rover stood can have that line
+        behind it), a few times at most."""
         assert self.route is not None
-        if self.current < len(self.route.marks) - 1:
-            self._resume_at(self.current + 1)
-        elif self.position is not None and self._arrived() < self.limit:
+        if self.position is not None:
+            self.at = max(self.at, self._arrived())
+        seq = self._next_item()
+        if self.route.marks[seq] <= self.at:
+            return
+        if self.at > self._ended_at:  # it got further since the last time: a gate, not a vehicle that will not go
+            self.ended_early, self._ended_at = 0, self.at
+        if seq <= self.current:
             self.ended_early += 1
             if self.ended_early > ENDED_EARLY_LIMIT:
                 raise MissionTransferError(f"{self.name}: vehicle {self.vehicle.sysid} ended its mission "
-                                           f"{ENDED_EARLY_LIMIT + 1} times short of its end")
-            self._notice("mission_ended", f"vehicle {self.vehicle.sysid} ended its mission short of its last item: "
-                         "that item again")
-            self._resume_at(self.current)
+                                           f"{ENDED_EARLY_LIMIT + 1} times short of item {seq}")
+        self._resume_at(seq)
 
     def _extend(self) -> None:
         """Extend the mission when the graph lets the rover go further and it is near the end of what it holds

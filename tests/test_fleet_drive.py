@@ -4,6 +4,7 @@ dependency graph over real pymavlink links, lock-stepped."""
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
@@ -68,6 +69,16 @@ def test_run_drives_the_corridor_swap_each_rover_on_its_own_link(tmp_path):
     assert {"/fleet/west/vehicle/pose", "/fleet/east/vehicle/pose", "/fleet/west/route", "/fleet/east/route"} <= topics
     links = {c.metadata.get("link") for c in channels if c.topic.startswith("/mavlink")}
     assert {"vehicle1", "vehicle2"} <= links, links
+    # replay summarises each rover of the fleet's log: its own link, track and uploads.
+    replay = subprocess.run([sys.executable, "-m", "rover_planner", "replay", str(log), "--json"],
+                            capture_output=True, text=True, timeout=300)
+    assert replay.returncode == 0, replay.stderr
+    west, east = json.loads(replay.stdout)
+    assert (west["log"], east["log"]) == (f"{log}:west", f"{log}:east")
+    distances = {name: float(rows[name][2]) for name in ("west", "east")}  # the run's own figures, 0.1 m
+    for rover, name in ((west, "west"), (east, "east")):
+        assert abs(rover["distance_m"] - distances[name]) < 0.2 and rover["uploads"], (name, rover["distance_m"])
+        assert rover["collisions"] == 0
 
 
 def test_four_rovers_cross_one_intersection_and_do_it_the_same_way_twice(tmp_path):

@@ -35,19 +35,23 @@ class _ProgressBar:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from rover_planner.telemetry.log_analysis import analyse
+    from rover_planner.telemetry.log_analysis import analyse, fleet_rovers
     from rover_planner.telemetry.log_report import comparison_table, summary_json, summary_text
 
     check_output("--png", args.png, ".png")
     check_output("--tlog", args.tlog)
     analyses = []
     for path in args.logs:
-        bar = _ProgressBar(Path(path).name)
-        a = analyse(path, progress=bar, series=bool(args.png))
-        bar.done()
-        if a.problem:
-            print(f"rover-planner: warning: {path}: {a.problem}", file=sys.stderr)
-        analyses.append(a)
+        # A fleet's log: one analysis per rover (its link, its topics, its events), named path:rover.
+        for rover in fleet_rovers(path) or [None]:
+            bar = _ProgressBar(Path(path).name + (f" {rover[0]}" if rover else ""))
+            a = analyse(path, progress=bar, series=bool(args.png), rover=rover)
+            bar.done()
+            if a.problem:
+                print(f"rover-planner: warning: {path}: {a.problem}", file=sys.stderr)
+            if rover is not None:
+                a.path = f"{path}:{rover[0]}"
+            analyses.append(a)
     if args.json:
         out = [summary_json(a) for a in analyses]
         print(json.dumps(out[0] if len(out) == 1 else out))

@@ -554,6 +554,8 @@ def drive_fleet(mission: Mission, mission_path: Path, settings: PlannerSettings,
               f"{fleet.plan.sum_s:.1f} s, makespan {fleet.plan.makespan_s:.1f} s, lower bound "
               f"{fleet.plan.lower_bound_s:.1f} s, {fleet.graph.edges} dependencies",
               sum_s=fleet.plan.sum_s, makespan_s=fleet.plan.makespan_s, lower_bound_s=fleet.plan.lower_bound_s)
+    if log.recorder is not None:  # which link is whose, for `replay` to summarise each rover
+        log.recorder.metadata("fleet", {v.name: f"vehicle{v.sysid}" for v in mission.fleet})
     sitl = SitlProcess(mission_path, options.speedup, list(options.sitl_args), signing_key=options.signing_key,
                        vehicles=n)
     summaries: list[RunSummary | None] = [None] * n

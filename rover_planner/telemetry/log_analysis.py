@@ -213,6 +213,7 @@ class _Pass:
         self.t0: int | None = None
         self.t1 = 0
         self.vehicle_sysid: int | None = None
+        self.rover: str | None = None  # one rover of a fleet's log: only its events
 
     def message(self, kind: str, direction: str, data: dict[str, Any], log_time: int, sysid: int = 0) -> None:
         if direction == "from":
@@ -259,14 +260,19 @@ class _Pass:
         self.upload = None
 
 
-def analyse(path: str | Path, progress: Callable[[float], None] | None = None, series: bool = False) -> LogAnalysis:
+def analyse(path: str | Path, progress: Callable[[float], None] | None = None, series: bool = False,
+            rover: tuple[str, str] | None = None) -> LogAnalysis:
     """Read the log at `path` once and compute its metrics (`progress(fraction)` now and then); `series`
-    also collects the planned routes and the lidar points (for the PNG)."""
+    also collects the planned routes and the lidar points (for the PNG). `rover`: (name, link) of one rover
+    of a fleet's log (`fleet_rovers`): its link, its /fleet/<name>/ topics and its events only."""
     reader = LogReader(path)
     p = _Pass()
+    p.rover = rover[0] if rover else None
     handlers: dict[int, Callable[[Any], None]] = {}
 
     def pick(channel: Any) -> bool:
+        if rover is not None and not _of_rover(channel, *rover):
+            return False
         handler = _handler(p, channel, series)
         if handler is not None:
             handlers[channel.id] = handler
@@ -361,9 +367,35 @@ def _sequence_gaps(p: _Pass, key_rows: np.ndarray, sequences: np.ndarray) -> Non
         states[k].add_array(sequences[key_rows == k])
 
 
+def fleet_rovers(path: str | Path) -> list[tuple[str, str]]:
+    """The (name, link) of each rover of a fleet's log, in the mission's order ([]: not a fleet's)."""
+    from mcap.reader import make_reader
+
+    try:
+        with open(path, "rb") as f:
+            for record in make_reader(f).iter_metadata():
+                if record.name == "fleet":
+                    return list(record.metadata.items())
+    except Exception:  # a damaged log: analysed whole, as any other
+        return []
+    return []
+
+
+def _of_rover(channel: Any, name: str, link: str) -> bool:
+    """Whether the channel belongs to that rover of a fleet's log: its link's frames, its /fleet/ topics, the
+    shared events (filtered by their rover when read)."""
+    if channel.topic.startswith("/mavlink"):
+        return channel.metadata.get("link") == link
+    if channel.topic.startswith("/fleet/"):
+        return channel.topic.startswith(f"/fleet/{name}/")
+    return channel.topic == "/planner/events"
+
+
 def _handler(p: _Pass, channel: Any, series: bool) -> Callable[[Any], None] | None:
     """What to do with each message of this channel (None: count it only)."""
     topic = channel.topic
+    if topic.startswith("/fleet/"):
+        topic = "/" + topic.split("/", 3)[3]
     if topic in _TOPICS:
         if topic in ("/route", "/obstacles") and not series:
             return None
@@ -385,7 +417,8 @@ def _topic(p: _Pass, topic: str, record: Any) -> None:
         return
     data = json.loads(record.data)
     if topic == "/planner/events":
-        p.events.append(data)
+        if p.rover is None or data.get("rover") == p.rover:
+            p.events.append(data)
     elif topic == "/route":
         for entity in data["entities"]:
             for line in entity["lines"]:

@@ -1,6 +1,6 @@
 # Two rovers swapping the ends of a corridor one rover wide, with a bay off its middle: planned
 # independently they meet head-on; planned together one waits in the bay while the other passes.
-# A fleet mission (vehicles:): `rover-planner plan` plans it; driving fleets is still to come.
+# A fleet mission (vehicles:): `rover-planner plan` plans it; `rover-planner run` drives it.
 name: corridor_swap
 description: "Head-on swap down a 1 m corridor with a passing bay: two rovers planned together"
 origin: {lat: -35.363262, lon: 149.165237, alt: 584.0}

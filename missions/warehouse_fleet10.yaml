@@ -1,6 +1,6 @@
 # Ten rovers in the warehouse (its map and hidden pallets: map.mission), starting along the south
 # wall, each picking across the building from where it starts and coming back, so that their routes
-# cross in every cross aisle. A fleet mission: `rover-planner plan` plans it; driving fleets is to come.
+# cross in every cross aisle. A fleet mission: `rover-planner plan` plans it; `rover-planner run` drives it.
 name: warehouse_fleet10
 description: "Ten rovers in the warehouse, picks across the building and back"
 origin: {lat: -35.363262, lon: 149.165237, alt: 584.0}

@@ -1,6 +1,6 @@
 # Four rovers in the warehouse (its map and hidden pallets: map.mission), each picking in another bay
 # than the one it starts by, so that their routes cross in the cross aisles and the dock aisle.
-# A fleet mission: `rover-planner plan missions/warehouse_fleet4.yaml` plans it; driving fleets is to come.
+# A fleet mission: `rover-planner plan missions/warehouse_fleet4.yaml` plans it; `rover-planner run` drives it.
 name: warehouse_fleet4
 description: "Four rovers in the warehouse, picks that cross each other's aisles"
 origin: {lat: -35.363262, lon: 149.165237, alt: 584.0}

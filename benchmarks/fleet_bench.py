@@ -10,7 +10,12 @@ travel times, the makespan, the lower bound (each rover alone), which method fou
 Targets (issue #20): 10 rovers planned in under 1 s; sum of travel times within 10% of the lower
 bound; 0 conflicts.
 
-    python benchmarks/fleet_bench.py [--fleets 2,4,10,25] [--seeds 3]
+`--drive` also drives each fleet (operations/fleet_drive.py: the simulated fleet, lock-stepped, the world
+known, so the plan is the one measured above): the sum of travel times as driven against the plan's and
+the bound, the makespan, rover-rover clearance violations and collisions in execution, uploads, and the
+wall time.
+
+    python benchmarks/fleet_bench.py [--fleets 2,4,10,25] [--seeds 3] [--drive]
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from __future__ import annotations
 import argparse
 import random
 import statistics
+import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -26,8 +32,11 @@ import numpy as np
 
 from rover_planner.common.errors import NoRouteError
 from rover_planner.mission.schema import load_mission
+from rover_planner.operations.drive import DriveOptions
+from rover_planner.operations.fleet_drive import drive_fleet
 from rover_planner.planning.fleet import FleetMember, fleet_conflicts, plan_fleet
 from rover_planner.planning.planner import planning_grid, warm_up
+from rover_planner.telemetry.run_log import RunLog
 
 REPO = Path(__file__).resolve().parents[1]
 GAP_M = 0.3
@@ -64,11 +73,36 @@ def timed_as_driven(plan, members: list[FleetMember], mission) -> float:
     return total
 
 
+def drive(members: list[FleetMember], folder: Path) -> str:
+    """Drive `members` on the warehouse (the world known) and say how it went, as a table row's end."""
+    path = folder / f"fleet{len(members)}.yaml"
+    rows = "\n".join(f"  - {{name: {m.name}, start: {list(m.start)}, goal: {list(m.goals[0])}}}" for m in members)
+    path.write_text(f"origin: {{lat: -35.363262, lon: 149.165237, alt: 584.0}}\n"
+                    f"map: {{mission: {REPO / 'missions' / 'warehouse.yaml'}}}\n"
+                    "vehicle: {radius_m: 0.35, speed_m_s: 1.5, accel_m_s2: 0.8, pivot_rate_deg_s: 45, "
+                    "wp_radius_m: 0.25}\n"
+                    f"vehicles:\n{rows}\n")
+    mission = load_mission(path)
+    t0 = time.perf_counter()
+    try:
+        s = drive_fleet(mission, path, mission.planner, "world", RunLog(None, mission), DriveOptions(timeout_s=900),
+                        show=lambda _text: None)
+    except Exception as e:  # a benchmark row, not a stop
+        return f"drive failed: {e}"
+    collisions = sum(r.collisions for r in s.rovers)
+    uploads = sum(r.uploads for r in s.rovers)
+    return (f"driven sum {s.sum_s:.1f} s = {s.sum_s / s.planned_sum_s:.3f} x planned, "
+            f"{s.sum_s / s.lower_bound_s:.3f} x bound, makespan {s.makespan_s:.1f} s, {s.rover_violations} "
+            f"rover-rover violations, {collisions} collisions, {uploads} uploads, "
+            f"{time.perf_counter() - t0:.1f} s wall")
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--fleets", default="2,4,10,25")
     p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--drive", action="store_true", help="drive each fleet on the simulator too")
     a = p.parse_args()
+    folder = Path(tempfile.mkdtemp(prefix="fleet_bench_"))
     warm_up()
     mission = load_mission(REPO / "missions" / "warehouse.yaml")
     blocked, res = mission.grid.blocked, mission.grid.resolution
@@ -97,6 +131,8 @@ def main() -> None:
             print(f"{n} | {seed} | {method} | {plan.planning_s:.2f} | {plan.sum_s:.1f} | {plan.lower_bound_s:.1f} | "
                   f"{plan.sum_s / plan.lower_bound_s:.3f} | {plan.makespan_s:.1f} | {conflicts} | {flat_s:.2f} | "
                   f"{flat_ratio}", flush=True)
+            if a.drive:
+                print(f"{n} | {seed} | {drive(members, folder)}", flush=True)
         if rows:
             print(f"{n} rovers: median planning {statistics.median(r.planning_s for r in rows):.2f} s, median "
                   f"sum/bound {statistics.median(r.sum_s / r.lower_bound_s for r in rows):.3f}")

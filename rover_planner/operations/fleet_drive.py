@@ -200,10 +200,8 @@ class FleetRover(MissionRun):
     def _upload_to(self, limit: int, again: bool = False) -> None:
         """Upload the mission to cell `limit` (items appended to what the vehicle holds); `again`: also when
         that adds no item."""
-        # A rover that may not move yet gets its own cell as its one waypoint: reached at once, its mission is
-        # complete, and it stands in AUTO until the graph lets it go on (a mission of home alone cannot be AUTO).
-        marks = [0, 0] if self.route is None else list(self.route.marks)
-        if len(marks) > 2 and marks[-1] not in self.turns | self.goal_cells and not self.complete:
+        marks = [0] if self.route is None else list(self.route.marks)
+        if len(marks) > 1 and marks[-1] not in self.turns | self.goal_cells and not self.complete:
             # The end it drives to is only where the graph stopped it: moved on along the same line, not a new
             # item behind it, since a chain of short legs lets no autopilot see the stop coming (AR_WPNav looks
             # one leg ahead) and it overshoots into cells not yet free.
@@ -214,6 +212,10 @@ class FleetRover(MissionRun):
             if k > marks[-1] and not (self.cells[k] == last).all():
                 marks.append(k)
                 last = self.cells[k]
+        if len(marks) == 1:
+            # A rover that may not move yet gets its own cell as its one waypoint: reached at once, its mission is
+            # complete, and it stands in AUTO until the graph lets it go on (home alone cannot be AUTO).
+            marks.append(0)
         self.limit = limit
         if self.route is not None and marks == list(self.route.marks) and not again:
             return

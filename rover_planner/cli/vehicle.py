@@ -20,6 +20,7 @@ from rover_planner.mission.schema import Mission, load_mission
 
 if TYPE_CHECKING:
     from rover_planner.mission.geo import GeoPoint
+    from rover_planner.operations.fleet_drive import FleetSummary
     from rover_planner.operations.mission_runner import RunSummary
     from rover_planner.telemetry.live_view import LiveView
     from rover_planner.telemetry.recorder import Recorder
@@ -157,11 +158,13 @@ def _is_mission(path: str) -> bool:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from rover_planner.operations.drive import DriveOptions, drive
+    from rover_planner.operations.fleet_drive import drive_fleet
     from rover_planner.telemetry.run_log import RunLog
 
     mission = load_mission(args.mission)
-    if mission.fleet:
-        return _run_fleet(args, mission)
+    if mission.fleet and args.connect:
+        raise InputError(args.mission, "vehicles", f"{len(mission.fleet)} rovers",
+                         "a fleet is driven on the bundled simulator (no --connect yet)")
     prepare_core()
     settings = replace(mission.planner, algorithm=args.algorithm or mission.planner.algorithm,
                        connectivity=args.connectivity or mission.planner.connectivity)
@@ -173,12 +176,16 @@ def cmd_run(args: argparse.Namespace) -> int:
                            ready_timeout_s=args.ready_timeout, arm_timeout_s=args.arm_timeout,
                            signing_key=_signing_key(args))
     try:
-        s = drive(mission, Path(args.mission), settings, args.known, log, options)
+        # A fleet mission: every rover driven together (operations/fleet_drive.py).
+        s = (drive_fleet if mission.fleet else drive)(mission, Path(args.mission), settings, args.known, log, options)
     except KeyboardInterrupt:
         print("\nrover-planner: interrupted", file=sys.stderr)
         return 130
     finally:
         _close_recorder(rec)
+    if mission.fleet:
+        _print_fleet(s)  # type: ignore[arg-type]
+        return 0
     predicted = f" (predicted {s.predicted_travel_s:.1f} s)" if s.predicted_travel_s is not None else ""
     print(f"goal reached: {s.travel_s:.1f} s travel{predicted}, {s.distance_m:.1f} m, {s.turns} turns, "
           f"{s.replans} replans, {s.collisions} collisions, {_violations(s)}, planning {s.planning_ms:.0f} ms, "
@@ -187,31 +194,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run_fleet(args: argparse.Namespace, mission: Mission) -> int:
-    """`run` on a fleet mission: the simulated fleet started, every rover driven, one line per rover and the
-    fleet's summary."""
-    from rover_planner.operations.drive import DriveOptions
-    from rover_planner.operations.fleet_drive import drive_fleet
-    from rover_planner.telemetry.run_log import RunLog
-
-    if args.connect:
-        raise InputError(args.mission, "vehicles", f"{len(mission.fleet)} rovers",
-                         "a fleet is driven on the bundled simulator (no --connect yet)")
-    prepare_core()
-    settings = replace(mission.planner, connectivity=args.connectivity or mission.planner.connectivity)
-    rec = _open_recorder(args, "run")
-    log = RunLog(rec, mission)
-    log.session("run", args.argv)
-    options = DriveOptions(speedup=args.speedup, gcs_sysid=args.gcs_sysid, wait_s=args.wait,
-                           timeout_s=args.timeout, ready_timeout_s=args.ready_timeout,
-                           arm_timeout_s=args.arm_timeout, signing_key=_signing_key(args))
-    try:
-        s = drive_fleet(mission, Path(args.mission), settings, args.known, log, options)
-    except KeyboardInterrupt:
-        print("\nrover-planner: interrupted", file=sys.stderr)
-        return 130
-    finally:
-        _close_recorder(rec)
+def _print_fleet(s: FleetSummary) -> None:
+    """A fleet's run: a row per rover and the fleet's, then its makespan, sums and rover-rover clearance."""
     rows = [[name, f"{r.travel_s:.1f}", f"{w:.1f}", f"{r.distance_m:.1f}", str(r.turns), str(r.replans),
              str(r.collisions), str(r.clearance_violations), str(r.uploads)]
             for name, r, w in zip(s.names, s.rovers, s.waits_s, strict=True)]
@@ -224,7 +208,6 @@ def _run_fleet(args: argparse.Namespace, mission: Mission) -> int:
     print(f"fleet done: {len(s.names)} rovers, makespan {s.makespan_s:.1f} s, sum of travel {s.sum_s:.1f} s (planned "
           f"{s.planned_sum_s:.1f} s, lower bound {s.lower_bound_s:.1f} s), {s.rover_violations} rover-rover "
           f"violations{closest}, fleet planning {s.planning_ms:.0f} ms; {s.wall_s:.1f} s wall")
-    return 0
 
 
 def _violations(s: RunSummary) -> str:

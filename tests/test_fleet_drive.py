@@ -107,3 +107,29 @@ def test_ten_rovers_in_the_warehouse_at_10_percent_loss_reach_every_goal_the_sam
     assert first.min_rover_gap_m is None or first.min_rover_gap_m > 0
     second = _drive(path, **impaired)
     assert _figures(second) == _figures(first)
+
+
+def test_run_drives_a_fleet_started_apart_one_connection_per_rover(tmp_path):
+    """A fleet of vehicles already running (here rover-sitl, lock-stepped, as a user's own simulators or
+    rovers would be): `--connect` names one link per rover, in the mission's order."""
+    mission = MISSIONS / "corridor_swap.yaml"
+    sim = subprocess.Popen([sys.executable, "-m", "sitl_stub", "--mission", str(mission), "--connect",
+                            "udpin:127.0.0.1:0", "--lockstep"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           text=True)
+    try:
+        assert sim.stdout is not None
+        ports = [line.split("(bound 127.0.0.1:")[1].split(")")[0] for line in (sim.stdout.readline(),
+                                                                               sim.stdout.readline())]
+        links = ",".join(f"udpout:127.0.0.1:{p}" for p in ports)
+        short = subprocess.run([sys.executable, "-m", "rover_planner", "run", str(mission), "--connect",
+                                f"udpout:127.0.0.1:{ports[0]}", "--no-log"], capture_output=True, text=True,
+                               timeout=120)
+        assert short.returncode == 2 and "one per rover" in short.stderr and short.stderr.count("\n") == 1
+        done = subprocess.run([sys.executable, "-m", "rover_planner", "run", str(mission), "--connect", links,
+                               "--lockstep", "--no-log"], capture_output=True, text=True, timeout=600)
+    finally:
+        sim.terminate()
+        sim.communicate(timeout=20)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "west: goals reached" in done.stdout and "east: goals reached" in done.stdout
+    assert "0 rover-rover violations" in done.stdout

@@ -100,7 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="the main job: plan, upload, drive, replan around what the rover sees")
     run.add_argument("mission", help="mission YAML file")
-    run.add_argument("--connect", help="vehicle connection; without it the bundled simulator is started")
+    run.add_argument("--connect", help="vehicle connection (a fleet mission: one per rover in the order of its "
+                                       "vehicles:, comma-separated); without it the bundled simulator is started")
     run.add_argument("--speedup", type=_speedup, metavar="N",
                      help="run the started simulator free, N times real time (default: lock-stepped, as fast as "
                           "the CPU allows, the same drive on any machine)")

@@ -162,9 +162,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     from rover_planner.telemetry.run_log import RunLog
 
     mission = load_mission(args.mission)
-    if mission.fleet and args.connect:
+    links = len(args.connect.split(",")) if args.connect else 0
+    if mission.fleet and args.connect and links != len(mission.fleet):
         raise InputError(args.mission, "vehicles", f"{len(mission.fleet)} rovers",
-                         "a fleet is driven on the bundled simulator (no --connect yet)")
+                         f"--connect names {links} link(s): give one per rover, in this order, comma-separated")
     prepare_core()
     settings = replace(mission.planner, algorithm=args.algorithm or mission.planner.algorithm,
                        connectivity=args.connectivity or mission.planner.connectivity)

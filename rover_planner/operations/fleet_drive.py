@@ -546,10 +546,12 @@ class Fleet:
 
 def drive_fleet(mission: Mission, mission_path: Path, settings: PlannerSettings, known: str, log: RunLog,
                 options: DriveOptions = DriveOptions(), show: Callable[[str], None] | None = None) -> FleetSummary:
-    """Plan the fleet, start the bundled simulator with every rover of it, and drive each to its last goal
-    in the order of the plan; raises the first rover's error (every rover is told to HOLD)."""
+    """Plan the fleet, start the bundled simulator with every rover of it (or reach them at
+    `options.connect_url`: one connection per rover in the mission's order, comma-separated), and drive each
+    to its last goal in the order of the plan; raises the first rover's error (every rover is told to HOLD)."""
     wall0 = time.monotonic()
-    stepped = options.speedup is None
+    urls = options.connect_url.split(",") if options.connect_url else []
+    stepped = options.lockstep if urls else options.speedup is None
     fleet = Fleet(mission, known_grid(mission, known), settings, stepped)
     n = len(mission.fleet)
     log.event("fleet_plan", "info", f"fleet of {n} planned ({fleet.plan.method}) in {fleet.planning_ms:.0f} ms: sum "
@@ -558,15 +560,16 @@ def drive_fleet(mission: Mission, mission_path: Path, settings: PlannerSettings,
               sum_s=fleet.plan.sum_s, makespan_s=fleet.plan.makespan_s, lower_bound_s=fleet.plan.lower_bound_s)
     if log.recorder is not None:  # which link is whose, for `replay` to summarise each rover
         log.recorder.metadata("fleet", {v.name: f"vehicle{v.sysid}" for v in mission.fleet})
-    sitl = SitlProcess(mission_path, options.speedup, list(options.sitl_args), signing_key=options.signing_key,
-                       vehicles=n)
+    sitl = None if urls else SitlProcess(mission_path, options.speedup, list(options.sitl_args),
+                                         signing_key=options.signing_key, vehicles=n)
+    wait_s = options.wait_s if sitl is None else max(options.wait_s, STARTED_SIMULATOR_WAIT_S)
     summaries: list[RunSummary | None] = [None] * n
     rovers: list[FleetRover | None] = [None] * n
     errors: list[BaseException | None] = [None] * n
     threads: list[threading.Thread] = []
 
     def alive() -> bool:
-        return sitl.exited() is None
+        return sitl is None or sitl.exited() is None
 
     out = show or progress_line
     status = [""] * n
@@ -587,8 +590,8 @@ def drive_fleet(mission: Mission, mission_path: Path, settings: PlannerSettings,
         v = mission.fleet[i]
         conn = None
         try:
-            conn, vehicle = vehicle_link(sitl.urls[i], options.gcs_sysid, max(options.wait_s, STARTED_SIMULATOR_WAIT_S),
-                                         log.recorder, options.signing_key, stepped, alive, name=f"vehicle{v.sysid}")
+            conn, vehicle = vehicle_link(urls[i], options.gcs_sysid, wait_s, log.recorder, options.signing_key,
+                                         stepped, alive, name=f"vehicle{v.sysid}")
             rover = rovers[i] = FleetRover(i, fleet, conn, vehicle, mission.rover(i), settings,
                                            timeout_s=options.timeout_s, alive=alive, show=shown(i),
                                            log=RunLog(log.recorder, mission.rover(i), v.name),
@@ -610,10 +613,12 @@ def drive_fleet(mission: Mission, mission_path: Path, settings: PlannerSettings,
                 conn.close()
 
     try:
-        sitl.wait_ready()
-        if len(sitl.urls) < n:
-            sitl.stop()
-            raise LinkLostError(f"the simulator did not start its {n} rovers: {sitl.error()}")
+        if sitl is not None:
+            sitl.wait_ready()
+            if len(sitl.urls) < n:
+                sitl.stop()
+                raise LinkLostError(f"the simulator did not start its {n} rovers: {sitl.error()}")
+            urls = sitl.urls
         threads += [threading.Thread(target=one, args=(i,), name=f"rover-{mission.fleet[i].name}", daemon=True)
                     for i in range(n)]
         for t in threads:
@@ -630,7 +635,8 @@ def drive_fleet(mission: Mission, mission_path: Path, settings: PlannerSettings,
         log.event("interrupted", "warning", "interrupted (Ctrl-C); every rover is told to HOLD")
         raise
     finally:
-        sitl.stop()
+        if sitl is not None:
+            sitl.stop()
     first = next((e for e in errors if e is not None and not isinstance(e, FleetStopped)), None) or \
         next((e for e in errors if e is not None), None)
     if first is not None:

@@ -35,9 +35,10 @@ def defaults_for(model: str) -> str:
     return ",".join(str(root / f) for f in files)
 
 
-def boot_and_run(model: str, home: str, steps: list[dict[str, Any]], speedup: float = 1.0,
+def boot_and_run(model: str, home: str | list[str], steps: list[dict[str, Any]], speedup: float = 1.0,
                  timeout_s: float = 900.0) -> list[dict[str, Any]]:
-    """Boot ArduRover `model` at `home` (LAT,LON,ALT,YAW) and run `steps`; one result per step."""
+    """Boot ArduRover `model` at `home` (LAT,LON,ALT,YAW) and run `steps`; one result per step. A list of homes
+    boots a fleet: instance i (`-I i`, its first serial port tcp:127.0.0.1:5760 + 10 i) with sysid i + 1."""
     spec = {"binary": BINARY, "model": model, "defaults": defaults_for(model), "home": home, "speedup": speedup,
             "steps": steps}
     r = subprocess.run(["unshare", "-rn", sys.executable, __file__, json.dumps(spec)], capture_output=True,
@@ -52,21 +53,28 @@ def _inside(spec: dict[str, Any]) -> None:
     from pymavlink import mavutil
 
     subprocess.run(["ip", "link", "set", "lo", "up"], check=True)
+    homes = spec["home"] if isinstance(spec["home"], list) else [spec["home"]]
     with tempfile.TemporaryDirectory() as work:
-        sitl = subprocess.Popen([spec["binary"], "--model", spec["model"], "--speedup", str(spec["speedup"]),
-                                 "--defaults", spec["defaults"], "--home", spec["home"], "-I0", "-w"],
-                                cwd=work, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        sitls = []
+        for i, home in enumerate(homes):
+            os.makedirs(f"{work}/{i}")
+            fleet = ["--sysid", str(i + 1)] if len(homes) > 1 else []
+            sitls.append(subprocess.Popen([spec["binary"], "--model", spec["model"], "--speedup", str(spec["speedup"]),
+                                           "--defaults", spec["defaults"], "--home", home, f"-I{i}", *fleet, "-w"],
+                                          cwd=f"{work}/{i}", stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         try:
             time.sleep(1.0)  # it listens on 5760 within a moment, and boots once a client connects
             for step in spec["steps"]:
                 print(json.dumps(_step(step, mavutil)), flush=True)
         finally:
-            sitl.terminate()
-            try:
-                sitl.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                sitl.kill()
-                sitl.wait(timeout=10)
+            for sitl in sitls:
+                sitl.terminate()
+            for sitl in sitls:
+                try:
+                    sitl.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    sitl.kill()
+                    sitl.wait(timeout=10)
 
 
 def _step(step: dict[str, Any], mavutil: Any) -> dict[str, Any]:

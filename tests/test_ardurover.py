@@ -111,3 +111,24 @@ def test_serve_go_to_right_after_boot_waits_then_drives(model: str) -> None:
                  "--gcs", "udpin:127.0.0.1:14551", "--no-log"],
         "goto": {"url": "udpout:127.0.0.1:14551", "lat": goal["lat"], "lon": goal["lon"], "timeout_s": 300}}])
     assert r["goto_acks"][-1] == 0 and r["goto_arrived_s"] is not None, r["err"] + r["out"][-2000:]
+
+
+def test_a_fleet_of_two_real_rovers_swaps_the_corridor_ends_without_coming_too_close() -> None:
+    """Two ArduRover instances (rover-skid, each its sysid and home): the fleet plan executed by its action
+    dependency graph, missions extended and restarted as ArduPilot really does it. Each instance simulates
+    only itself (no lidar), so this checks the mission protocol and the order, not obstacle finding."""
+    from rover_planner.mission.plan import home_point
+    from rover_planner.mission.schema import load_mission
+
+    path = MISSIONS / "corridor_swap.yaml"
+    mission = load_mission(str(path))
+    homes = [f"{h.lat},{h.lon},{h.alt},{mission.rover(i).start_heading or 0:g}"
+             for i, h in enumerate(home_point(mission.rover(i)) for i in range(len(mission.fleet)))]
+    links = ",".join(f"tcp:127.0.0.1:{5760 + 10 * i}" for i in range(len(mission.fleet)))
+    [r] = boot_and_run("rover-skid", homes, [{"argv": ["run", str(path), "--connect", links, "--no-log",
+                                                        "--timeout", "600"], "watch_s": 1.0}], speedup=SPEEDUP)
+    assert r["rc"] == 0, r["err"][-2000:]
+    assert "west: goals reached" in r["out"] and "east: goals reached" in r["out"]
+    assert "0 rover-rover violations" in r["out"], r["out"][-2000:]
+    fleet = next(line for line in r["out"].splitlines() if line.startswith("fleet "))
+    assert fleet.split()[6] == "0", fleet  # collisions

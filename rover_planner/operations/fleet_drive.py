@@ -44,6 +44,7 @@ from rover_planner.common.errors import LinkLostError, MissionTransferError, NoR
 from rover_planner.mavlink.lockstep import GRANT, pause
 from rover_planner.mavlink.mission_protocol import mission_items
 from rover_planner.mavlink.vehicle_commands import ROVER_MODES, set_mode
+from rover_planner.mavlink.vehicle_status import arm_when_ready, wait_ready
 from rover_planner.mission.geo import GeoPoint, cells_to_geo
 from rover_planner.mission.plan import home_point
 from rover_planner.mission.schema import Mission
@@ -153,7 +154,7 @@ class FleetRover(MissionRun):
         self._wait_mark: float | None = None  # when it last stood waiting at the end of its mission
         self.spells: dict[int, list[float]] = {}  # other rover -> [start s, least gap m] while too close
         self.replan_asked = False
-        self._take(fleet.plan.routes[index], fleet.graph)
+        self._take(fleet.plan.routes[index], fleet.graph)  # until the vehicles have said how they drive (start)
 
     # --- the route and its mission ------------------------------------------------------------
 
@@ -404,6 +405,23 @@ class FleetRover(MissionRun):
 
     # --- the fleet's replans -------------------------------------------------------------------
 
+    def start(self) -> None:
+        """As a rover alone (mission_runner.py), but the fleet is planned for the vehicles as they are: once
+        every rover has read its parameters (speed, pivots, WP_RADIUS, footprint as the mission says), the first
+        plans the fleet for them, and each drives its part."""
+        wait_ready(self.conn, self.vehicle, self.ready_timeout_s, show=self._line)
+        self.prepare()
+        self.board.post(self.index, "stopped", self.clock(), (0, tuple(self.mission.start), self.mission.start_heading,
+                                                             list(self.goals), self.known.copy(), self.mission.vehicle))
+        plan, graph, _ = self._await(lambda: self._new_plan(0))
+        self._take(plan.routes[self.index], graph)
+        self.plan_and_upload()
+        self._start_route(fresh=True)
+        arm_when_ready(self.conn, self.vehicle, self.arm_timeout_s, show=self._line)
+        set_mode(self.conn, self.vehicle, "AUTO")
+        self.mode = ROVER_MODES["AUTO"]
+        self.started_s = self.sim_time_s
+
     def _replan_wanted(self) -> bool:
         return any(self.board.read(j, "replan", self._before(), 0) > self.epoch or
                    (j == self.index and self.replan_asked) for j in range(len(self.board.names)))
@@ -420,7 +438,7 @@ class FleetRover(MissionRun):
         # A rover done stays where it stands, unless the fleet needs it out of the way for a while.
         self.board.post(self.index, "stopped", self.clock(), (epoch, self._here(), self.heading,
                                                              list(self.goals) or [self._here()],
-                                                             self.known.copy()))
+                                                             self.known.copy(), self.mission.vehicle))
         plan, graph, known = self._await(lambda: self._new_plan(epoch))
         self.epoch, self.replan_asked = epoch, False
         self.summary.replans += 1
@@ -445,7 +463,7 @@ class FleetRover(MissionRun):
             stops = [self.board.read(j, "stopped", self._before()) for j in range(len(self.board.names))]
             if any(s is None or s[0] != epoch for s in stops):
                 return None
-            made = self.fleet.replan(stops)
+            made = self.fleet.replan(epoch, stops)
             self.board.post(0, "plan", self.clock(), (epoch, made))
             return made
         said = self.board.read(0, "plan", self._before())
@@ -518,7 +536,7 @@ class Fleet:
         self.min_gap: float | None = None
         self._gap_lock = threading.Lock()
         members = [FleetMember(v.name, v.start, tuple(v.goals), v.start_heading, v.vehicle) for v in mission.fleet]
-        self.plan = self._plan(members)
+        self.plan = self._plan(members)  # before any link: a fleet that cannot be planned is said so at once
         self.first = self.plan
 
     def _plan(self, members: list[FleetMember]) -> FleetPlan:
@@ -528,13 +546,19 @@ class Fleet:
         self.graph = action_graph(plan, GAP_M)
         return plan
 
-    def replan(self, stops: list[Any]) -> tuple[FleetPlan, ActionGraph, np.ndarray]:
+    def replan(self, epoch: int, stops: list[Any]) -> tuple[FleetPlan, ActionGraph, np.ndarray]:
         """The fleet planned again from where every rover stopped (each stop: epoch, cell, heading, goals left,
-        what it knows), on what all of them know; the plan, its graph and that grid."""
-        for _, _, _, _, known in stops:
-            self.known_now |= known
-        members = [FleetMember(v.name, cell, tuple(goals), heading, v.vehicle)
-                   for v, (_, cell, heading, goals, _) in zip(self.mission.fleet, stops, strict=True)]
+        what it knows, its vehicle settings), on what all of them know; the plan, its graph and that grid.
+        Epoch 0 is the start: planned again only where a vehicle drives otherwise than the mission says."""
+        for stop in stops:
+            self.known_now |= stop[4]
+        members = [FleetMember(v.name, cell, tuple(goals), heading, vehicle)
+                   for v, (_, cell, heading, goals, _, vehicle) in zip(self.mission.fleet, stops, strict=True)]
+        if epoch == 0:
+            if all(m.vehicle == v.vehicle for m, v in zip(members, self.mission.fleet, strict=True)):
+                return self.plan, self.graph, self.known_now.copy()
+            self.plan = self.first = self._plan(members)
+            return self.plan, self.graph, self.known_now.copy()
         self.replans += 1
         self.plan = self._plan(members)
         return self.plan, self.graph, self.known_now.copy()

@@ -196,12 +196,12 @@ def test_plan_prints_a_fleet_and_what_cannot_take_one_refuses_it_in_one_line(tmp
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0 and png.read_bytes()[:4] == b"\x89PNG", done.stderr
     assert "west" in done.stdout and f"wrote image: {png}" in done.stdout
-    for args in (["run", str(path), "--connect", "udpout:127.0.0.1:9"],
-                 ["plan", str(path), "--out", str(tmp_path / "x.waypoints")]):
+    for args, says in ((["run", str(path), "--connect", "udpout:127.0.0.1:9"], "one per rover"),
+                       (["plan", str(path), "--out", str(tmp_path / "x.waypoints")], "fleet")):
         done = subprocess.run([sys.executable, "-m", "rover_planner", *args], capture_output=True, text=True,
                               timeout=300)
         assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
-        assert "fleet" in done.stderr and "Traceback" not in done.stderr
+        assert says in done.stderr and "Traceback" not in done.stderr
 
 
 def held_apart(plan: FleetPlan, gap_m: float) -> Callable[[list[int], list[bool]], None]:

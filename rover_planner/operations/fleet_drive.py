@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from rover_planner.common.errors import LinkLostError, MissionTransferError, NoRouteError, RoverPlannerError
+from rover_planner.common.errors import LinkLostError, MissionTransferError, RoverPlannerError
 from rover_planner.mavlink.lockstep import GRANT, pause
 from rover_planner.mavlink.mission_protocol import mission_items
 from rover_planner.mavlink.vehicle_commands import ROVER_MODES, set_mode
@@ -93,7 +93,8 @@ class FleetBoard:
     stepped: bool
     lock: threading.Lock = field(default_factory=threading.Lock)
     entries: dict[tuple[int, str], list[tuple[float, Any]]] = field(default_factory=dict)
-    failed: str | None = None  # the first rover's error: every rover stops
+    failed: str | None = None  # the first error: every rover stops
+    failed_by: int | None = None  # the rover that had it (None: the run itself, e.g. Ctrl-C)
     finished: set[int] = field(default_factory=set)  # rovers done with their goals
 
     def post(self, rover: int, kind: str, stamp: float, value: Any) -> None:
@@ -102,7 +103,7 @@ class FleetBoard:
             self.entries.setdefault((rover, kind), []).append((stamp, value))
 
     def read(self, rover: int, kind: str, before: float, default: Any = None) -> Any:
-        """What rover `rover` last said of `kind` with a stamp before `before` (any, when not stepped)."""
+        """What rover `rover` last said of `kind` with a stamp before `before` (the latest, when not stepped)."""
         with self.lock:
             said = self.entries.get((rover, kind), [])
             for stamp, value in reversed(said):
@@ -110,9 +111,10 @@ class FleetBoard:
                     return value
         return default
 
-    def fail(self, text: str) -> None:
+    def fail(self, text: str, rover: int | None = None) -> None:
         with self.lock:
-            self.failed = self.failed or text
+            if self.failed is None:
+                self.failed, self.failed_by = text, rover
 
 
 @dataclass
@@ -163,6 +165,7 @@ class FleetRover(MissionRun):
         self.cells = np.asarray(route.cells, dtype=np.int64)
         self.graph = graph
         self.at = 0  # index of the last cell of the route it has arrived in
+        self.stopped_end: int | None = None  # the end of its mission when the vehicle said it was complete
         self._ended_at = -1  # where it stood when its mission last ended short of what it holds
         self.limit = 0  # the last cell its mission reaches
         self.turns = set(turning_point_indices(self.cells).tolist())
@@ -176,8 +179,25 @@ class FleetRover(MissionRun):
         self.route = None
 
     def _before(self) -> float:
-        """Entries of the others this rover may read: those stamped before this (module docstring)."""
-        return self.acks[0]
+        """Entries of the others this rover may read: those stamped before this (module docstring); a vehicle
+        that turned lock-step down runs in wall time, and the latest is read."""
+        lock = getattr(self.conn, "lockstep", None)
+        return self.acks[0] if lock is not None and lock.stepped else math.inf
+
+    def _time(self) -> float:
+        """When this rover's latest position was, on a clock all rovers share: the simulated fleet's (their
+        vehicles' own clocks are one), else the link clock (real vehicles' boot clocks differ)."""
+        return self.position_t if math.isfinite(self._before()) else self.clock()
+
+    def _reached(self, seq: int) -> None:
+        # A goal counts only where the rover is: item numbers outlive an end moved on, so a report of the old
+        # item (late, over a lossy link) must not pop the goal now there.
+        if self.route is not None and 1 <= seq < len(self.route.marks) and self.position is not None:
+            cell = self.cells[self.route.marks[seq]]
+            if math.dist(((cell + 0.5) * self.res).tolist(), self.position) > \
+                    self.mission.vehicle.acceptance_radius_m(self.res) + self.res:
+                return
+        super()._reached(seq)
 
     def _open_limit(self) -> int:
         """The last cell of its route the graph lets this rover reach now."""
@@ -196,7 +216,7 @@ class FleetRover(MissionRun):
     def plan_and_upload(self) -> None:
         """Upload the route as far as the graph lets it go (at the start, on a new fleet plan, and when the
         vehicle is found not to hold what it should)."""
-        self._upload_to(max(self._open_limit(), self.limit), again=True)
+        self._upload_to(self._open_limit(), again=True)
 
     def _upload_to(self, limit: int, again: bool = False) -> None:
         """Upload the mission to cell `limit` (items appended to what the vehicle holds); `again`: also when
@@ -217,16 +237,18 @@ class FleetRover(MissionRun):
             # A rover that may not move yet gets its own cell as its one waypoint: reached at once, its mission is
             # complete, and it stands in AUTO until the graph lets it go on (home alone cannot be AUTO).
             marks.append(0)
-        self.limit = limit
         if self.route is not None and marks == list(self.route.marks) and not again:
+            self.limit = limit
             return
-        self.route = MissionRoute(self.cells, np.array(marks))
-        self.log.route(self.cells, self.cells[marks])
         points = cells_to_geo(self.mission.origin, self.cells[marks[1:]], self.res)
         self.items = mission_items(home_point(self.mission), [GeoPoint(p.lat, p.lon, 0.0) for p in points],
                                    self.vehicle.ardupilot)
         report = self.client.upload(self.items, patience_s=self.ready_timeout_s if self.summary.uploads == 0
                                     else 0.0)
+        # Only now the route and its end are the vehicle's: what it said meanwhile was of the old ones.
+        self.limit = limit
+        self.route = MissionRoute(self.cells, np.array(marks))
+        self.log.route(self.cells, self.cells[marks])
         self.summary.uploads += 1
         end = "its last goal" if limit == len(self.cells) - 1 else f"cell {limit} of {len(self.cells) - 1}"
         self.log.event("upload", "info", f"uploaded {report.items} items, to {end} ({report.retries} retries) in "
@@ -250,7 +272,7 @@ class FleetRover(MissionRun):
             set_mode(self.conn, self.vehicle, "HOLD")
             self.mode = ROVER_MODES["HOLD"]
         self.client.set_current(seq)
-        self.complete = False
+        self.complete, self.stopped_end = False, None
         if self.started_s is not None and self.armed:
             set_mode(self.conn, self.vehicle, "AUTO")
             self.mode = ROVER_MODES["AUTO"]
@@ -305,17 +327,19 @@ class FleetRover(MissionRun):
             elif kind == "STATUSTEXT" and msg.text.startswith("collision at") and " with vehicle " in msg.text:
                 # Another rover, not an obstacle: nothing to mark on the map; the fleet plans again.
                 self.summary.collisions += 1
-                self.log.event("collision", "error", f"{self.name}: {msg.text}", rover=True)
+                self.log.event("collision", "error", f"{self.name}: {msg.text}", with_rover=True)
                 self.collided = not self.done
                 return
         super().observe(msg)
+        if self.complete and self.stopped_end is None:
+            self.stopped_end = self.limit  # (the limit moves on only once an upload is in)
 
     def _position(self, msg: Any) -> None:
         super()._position(msg)
         if self.position is None:
             return
         now = self.clock()
-        self.board.post(self.index, "pos", now, (*self.position, *self.velocity, self.position_t))
+        self.board.post(self.index, "pos", now, (*self.position, *self.velocity, self._time()))
         self.at = max(self.at, self._arrived())
         self.board.post(self.index, "at", now, (self.epoch, self.at))
         waiting = self.complete and not self.done
@@ -340,9 +364,11 @@ class FleetRover(MissionRun):
             if along < -ARRIVE_M or across > self.res:
                 break
             at = j
-        if self.complete and math.dist(((self.cells[self.limit] + 0.5) * self.res).tolist(), self.position) <= \
+        end = self.stopped_end
+        if self.complete and end is not None and math.dist(((self.cells[end] + 0.5) * self.res).tolist(),
+                                                           self.position) <= \
                 self.mission.vehicle.acceptance_radius_m(self.res) + ARRIVE_M:
-            at = max(at, self.limit)
+            at = max(at, end)
         return at
 
     def _status(self) -> str:
@@ -361,14 +387,14 @@ class FleetRover(MissionRun):
             said = self.board.read(j, "pos", self._before())
             if said is None:
                 continue
-            there = _carried(said, self.position_t)
+            there = _carried(said, self._time())
             gap = math.dist(there, self.position) - self.mission.vehicle.radius_m - self.fleet.radii[j]
             if gap < GAP_M:
                 self.fleet.least_gap(gap)
             spell = self.spells.get(j)
             if gap < 0 and spell is None:
                 self.spells[j] = [self.sim_time_s, gap]
-                self.fleet.violations += 1
+                self.fleet.count_violation()
                 self._notice("rover_clearance", f"{self.name} and {self.board.names[j]} within {-gap:.2f} m of "
                              f"touching: {math.dist(there, self.position):.2f} m apart", "error", other=j, gap_m=gap)
             elif gap >= 0 and spell is not None:
@@ -380,7 +406,7 @@ class FleetRover(MissionRun):
             if j == self.index or not len(points):
                 continue
             said = self.board.read(j, "pos", self._before(), self.fleet.starts[j])
-            x, y = _carried(said, t)
+            x, y = _carried(said, t if math.isfinite(self._before()) else self.clock())
             out |= np.hypot(points[:, 0] - x, points[:, 1] - y) < self.fleet.radii[j] + SEEN_MARGIN_M
         return out
 
@@ -475,11 +501,13 @@ class FleetRover(MissionRun):
         while time.monotonic() < deadline:
             if self.board.failed is not None:
                 raise FleetStopped(f"{self.name} stops: {self.board.failed}")
+            if not self.alive():
+                raise LinkLostError("the simulator exited")
             got = ready()
             if got is not None:
                 return got
             pause(self.conn, STANDBY_S)
-        raise LinkLostError(f"{self.name}: the fleet did not plan again within {self.timeout_s:g} s")
+        raise LinkLostError(f"{self.name}: the fleet did not go on within {self.timeout_s:g} s")
 
     # --- the whole drive -----------------------------------------------------------------------
 
@@ -554,14 +582,16 @@ class Fleet:
             self.known_now |= stop[4]
         members = [FleetMember(v.name, cell, tuple(goals), heading, vehicle)
                    for v, (_, cell, heading, goals, _, vehicle) in zip(self.mission.fleet, stops, strict=True)]
-        if epoch == 0:
-            if all(m.vehicle == v.vehicle for m, v in zip(members, self.mission.fleet, strict=True)):
-                return self.plan, self.graph, self.known_now.copy()
+        if epoch > 0:
+            self.replans += 1
+            self.plan = self._plan(members)
+        elif any(m.vehicle != v.vehicle for m, v in zip(members, self.mission.fleet, strict=True)):
             self.plan = self.first = self._plan(members)
-            return self.plan, self.graph, self.known_now.copy()
-        self.replans += 1
-        self.plan = self._plan(members)
         return self.plan, self.graph, self.known_now.copy()
+
+    def count_violation(self) -> None:
+        with self._gap_lock:
+            self.violations += 1
 
     def least_gap(self, gap: float) -> None:
         with self._gap_lock:
@@ -624,8 +654,9 @@ def drive_fleet(mission: Mission, mission_path: Path, settings: PlannerSettings,
             summaries[i] = rover.drive()
         except BaseException as e:  # raised again by the caller, once every rover has stopped
             errors[i] = e
-            fleet.board.fail(f"{v.name}: {e}" if not isinstance(e, FleetStopped) else str(e))
-            if rovers[i] is not None:
+            if not isinstance(e, FleetStopped):
+                fleet.board.fail(f"{v.name}: {e}", i)
+            if rovers[i] is not None and alive():  # (a simulator gone answers no HOLD)
                 rovers[i].hold()  # type: ignore[union-attr]
             with fleet.board.lock:
                 fleet.board.finished.add(i)
@@ -652,23 +683,28 @@ def drive_fleet(mission: Mission, mission_path: Path, settings: PlannerSettings,
                 t.join(0.5)
                 with lock:
                     out("  ".join(x for x in status if x))
-    except KeyboardInterrupt:
-        fleet.board.fail("interrupted (Ctrl-C)")
+    except BaseException as e:  # Ctrl-C (or anything else here): every rover HOLDs before we go
+        fleet.board.fail("interrupted (Ctrl-C)" if isinstance(e, KeyboardInterrupt) else str(e))
+        deadline = time.monotonic() + 10.0
         for t in threads:
-            t.join(5.0)
+            t.join(max(deadline - time.monotonic(), 0.0))
+        if not isinstance(e, KeyboardInterrupt):
+            raise
         log.event("interrupted", "warning", "interrupted (Ctrl-C); every rover is told to HOLD")
         raise
     finally:
         if sitl is not None:
             sitl.stop()
-    first = next((e for e in errors if e is not None and not isinstance(e, FleetStopped)), None) or \
-        next((e for e in errors if e is not None), None)
+    by = fleet.board.failed_by
+    first = errors[by] if by is not None else next((e for e in errors if e is not None), None)
+    if first is not None and sitl is not None and sitl.exited() not in (None, 0):
+        first = LinkLostError(f"the simulator exited with code {sitl.exited()}: {sitl.error()}")
     if first is not None:
         log.event("error", "error", str(first))
         raise first
     done = [s for s in summaries if s is not None]
     if len(done) < n:
-        raise NoRouteError("the fleet's drive ended with rovers unaccounted for")
+        raise LinkLostError("the fleet's drive ended with rovers unaccounted for")
     result = FleetSummary([v.name for v in mission.fleet], done, [r.waits_s for r in rovers if r is not None],
                           fleet.first.sum_s, fleet.first.lower_bound_s, fleet.planning_ms,
                           fleet.replans, fleet.violations, fleet.min_gap,

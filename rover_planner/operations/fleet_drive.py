@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from rover_planner.common.errors import LinkLostError, MissionTransferError, RoverPlannerError
+from rover_planner.common.errors import LinkError, LinkLostError, MissionTransferError, RoverPlannerError
 from rover_planner.mavlink.lockstep import GRANT, pause
 from rover_planner.mavlink.mission_protocol import mission_items
 from rover_planner.mavlink.vehicle_commands import ROVER_MODES, set_mode
@@ -295,7 +295,7 @@ class FleetRover(MissionRun):
         if seq <= self.current:
             self.ended_early += 1
             if self.ended_early > ENDED_EARLY_LIMIT:
-                raise MissionTransferError(f"{self.name}: vehicle {self.vehicle.sysid} ended its mission "
+                raise MissionTransferError(f"vehicle {self.vehicle.sysid} ended its mission "
                                            f"{ENDED_EARLY_LIMIT + 1} times short of item {seq}")
         self._resume_at(seq)
 
@@ -327,7 +327,7 @@ class FleetRover(MissionRun):
             elif kind == "STATUSTEXT" and msg.text.startswith("collision at") and " with vehicle " in msg.text:
                 # Another rover, not an obstacle: nothing to mark on the map; the fleet plans again.
                 self.summary.collisions += 1
-                self.log.event("collision", "error", f"{self.name}: {msg.text}", with_rover=True)
+                self.log.event("collision", "error", msg.text, with_rover=True)
                 self.collided = not self.done
                 return
         super().observe(msg)
@@ -420,14 +420,25 @@ class FleetRover(MissionRun):
             if not self.replan_asked:
                 self.replan_asked = True
                 self.board.post(self.index, "replan", self.clock(), self.epoch + 1)
-                self.log.event("fleet_replan", "info", f"{self.name}: its route crosses what it found: the fleet "
+                self.log.event("fleet_replan", "info", "its route crosses what it found: the fleet "
                                "plans again")
-        if self._replan_wanted():
-            self._fleet_replan()
+        try:
+            if self._replan_wanted():
+                self._fleet_replan()
+                return
+        except LinkError:
+            if not (self.link_lost or self.recover_why):
+                raise
+            self.recover_why = self.recover_why or "link back"  # the replan's stop and upload once it is back
             return
         super().act()
         if not self.link_lost and self.recover_why is None:
-            self._extend()
+            try:
+                self._extend()
+            except LinkError:
+                if not (self.link_lost or self.recover_why):
+                    raise
+                self.recover_why = self.recover_why or "link back"  # recovery verifies what the vehicle holds
 
     # --- the fleet's replans -------------------------------------------------------------------
 
@@ -475,7 +486,7 @@ class FleetRover(MissionRun):
             self.goals = [tuple(int(c) for c in route.cells[-1])]  # it makes way, and comes back
             with self.board.lock:
                 self.board.finished.discard(self.index)
-            self.log.event("make_way", "info", f"{self.name}: done, but in the way: it makes way and comes back")
+            self.log.event("make_way", "info", "done, but in the way: it makes way and comes back")
         self._take(route, graph)
         if self.done:
             return
@@ -507,7 +518,7 @@ class FleetRover(MissionRun):
             if got is not None:
                 return got
             pause(self.conn, STANDBY_S)
-        raise LinkLostError(f"{self.name}: the fleet did not go on within {self.timeout_s:g} s")
+        raise LinkLostError(f"the fleet did not go on within {self.timeout_s:g} s")
 
     # --- the whole drive -----------------------------------------------------------------------
 
@@ -519,7 +530,7 @@ class FleetRover(MissionRun):
         self.last_heartbeat = self.clock()
         while True:
             if not self.follow(self.timeout_s):
-                raise LinkLostError(f"{self.name} did not finish within {self.timeout_s:g} s")
+                raise LinkLostError(f"its goals not reached within {self.timeout_s:g} s")
             if not self.summary.wall_s:  # the first time its goals are done (not back from making way)
                 self.finish(wall0)
                 self._line(f"goals reached in {self.summary.travel_s:.1f} s, waited {self.waits_s:.1f} s")

@@ -848,6 +848,7 @@ def _run_lockstep(sims: list[Simulator], duration: float | None) -> None:
     dt = 1.0 / RATE_HZ
     backlogs: list[list[tuple[Any, tuple[str, int]]]] = [[] for _ in sims]
     grantors: list[tuple[str, int] | None] = [None] * len(sims)  # who granted each vehicle's last window
+    used = [0] * len(sims)  # the tick each vehicle's last window was granted to
     while _running(sims, duration):
         grants: list[int | None] = []
         for i, s in enumerate(sims):
@@ -856,11 +857,12 @@ def _run_lockstep(sims: list[Simulator], duration: float | None) -> None:
             for m, a in backlogs[i]:
                 if is_grant(m) and s._for_us(m) and grantors[i] is not None and a != grantors[i] \
                         and int(m.param1) <= s.tick:
-                    grantors[i] = a
+                    grantors[i], used[i] = a, 0
                     s.link.send_control(grant_ack(s.tick, m.get_srcSystem(), m.get_srcComponent()), a)
-            # A grant for a tick we stand at or beyond is a copy (sent again while we were starting): no window.
+            # A grant for a tick we stand at or beyond, or for the one the last window had, is a copy (sent again
+            # while we were starting, and a window that handled frames ended short of it): no window.
             grants.append(next((k for k, (m, _) in enumerate(backlogs[i])
-                                if is_grant(m) and s._for_us(m) and int(m.param1) > s.tick), None))
+                                if is_grant(m) and s._for_us(m) and int(m.param1) > max(s.tick, used[i])), None))
         if any(g is None for g in grants):
             for s in sims:
                 s.link.flush()
@@ -876,6 +878,7 @@ def _run_lockstep(sims: list[Simulator], duration: float | None) -> None:
             assert k is not None
             before, (msg, address), backlogs[i] = backlogs[i][:k], backlogs[i][k], backlogs[i][k + 1:]
             grantors[i] = address
+            used[i] = int(msg.param1)
             granted.append((msg, address))
             before = [(m, a) for m, a in before if not is_grant(m)]  # (the link hears nothing before the first)
             for m, a in before:

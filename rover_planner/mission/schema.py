@@ -17,6 +17,7 @@ Example:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -328,6 +329,14 @@ def _fleet(r: _Reader, grid: GridMap, base: VehicleSettings) -> list[FleetVehicl
                 if mine == theirs:
                     raise MissionError(r.source, v.at(key), _show(list(mine) if key == "start" else mine),
                                        f"the same as vehicles[{j}] ({other.name})'s")
+            last, other_last = (rover.goals or [rover.start])[-1], (other.goals or [other.start])[-1]
+            if last == other_last:  # both would stay there
+                raise MissionError(r.source, v.at("goals" if v.has("goals") else "goal"), _show(list(last)),
+                                   f"the last goal of vehicles[{j}] ({other.name}) too: both would stay there")
+            apart = math.dist(rover.start, other.start) * grid.resolution
+            if apart < rover.vehicle.radius_m + other.vehicle.radius_m:
+                raise MissionError(r.source, v.at("start"), _show(list(rover.start)),
+                                   f"{apart:.2f} m from vehicles[{j}] ({other.name})'s: their footprints overlap")
         fleet.append(rover)
     return fleet
 

@@ -55,7 +55,8 @@ def one_rover(mission: Mission) -> Mission:
     fleets can be planned but not yet driven."""
     if mission.fleet:
         raise InputError(mission.source, "vehicles", f"{len(mission.fleet)} rovers",
-                         "a fleet mission can be planned (rover-planner plan) but not yet driven or uploaded")
+                         "a fleet mission is planned and driven (rover-planner plan, run), not yet uploaded, "
+                         "served or compared")
     return mission
 
 

@@ -420,8 +420,8 @@ class FleetRover(MissionRun):
             if not self.replan_asked:
                 self.replan_asked = True
                 self.board.post(self.index, "replan", self.clock(), self.epoch + 1)
-                self.log.event("fleet_replan", "info", "its route crosses what it found: the fleet "
-                               "plans again")
+                self._notice("fleet_replan", "its route crosses what it found: every rover stops and the fleet is "
+                             "planned again", "info")
         try:
             if self._replan_wanted():
                 self._fleet_replan()
@@ -448,8 +448,13 @@ class FleetRover(MissionRun):
         plans the fleet for them, and each drives its part."""
         wait_ready(self.conn, self.vehicle, self.ready_timeout_s, show=self._line)
         self.prepare()
-        self.board.post(self.index, "stopped", self.clock(), (0, tuple(self.mission.start), self.mission.start_heading,
-                                                             list(self.goals), self.known.copy(), self.mission.vehicle))
+        self._fresh_position()
+        here = self._here() if self.position is not None else tuple(self.mission.start)
+        if here != tuple(self.mission.start):
+            self._notice("not_at_start", f"vehicle {self.vehicle.sysid} stands at {list(here)}, not at its start "
+                         f"{list(self.mission.start)}: the fleet is planned from where it is")
+        self.board.post(self.index, "stopped", self.clock(), (0, here, self.heading, list(self.goals),
+                                                             self.known.copy(), self.mission.vehicle))
         plan, graph, _ = self._await(lambda: self._new_plan(0))
         self._take(plan.routes[self.index], graph)
         self.plan_and_upload()
@@ -502,6 +507,10 @@ class FleetRover(MissionRun):
                 return None
             made = self.fleet.replan(epoch, stops)
             self.board.post(0, "plan", self.clock(), (epoch, made))
+            if epoch > 0:
+                plan = made[0]
+                self._line(f"fleet planned again ({plan.method}, {plan.planning_s * 1000:.0f} ms): sum "
+                           f"{plan.sum_s:.1f} s, makespan {plan.makespan_s:.1f} s")
             return made
         said = self.board.read(0, "plan", self._before())
         return said[1] if said is not None and said[0] == epoch else None
@@ -517,7 +526,10 @@ class FleetRover(MissionRun):
             got = ready()
             if got is not None:
                 return got
-            pause(self.conn, STANDBY_S)
+            # What comes is handled (and time granted) as in any wait, but a look at `ready` is due after at most
+            # STANDBY_S wall seconds however the clock goes: a rover that has left stops granting, and the fleet's
+            # clock with it, so a wait for it to move on (pause()) would stall.
+            self.conn.recv_match(blocking=True, timeout=STANDBY_S)
         raise LinkLostError(f"the fleet did not go on within {self.timeout_s:g} s")
 
     # --- the whole drive -----------------------------------------------------------------------
@@ -596,7 +608,8 @@ class Fleet:
         if epoch > 0:
             self.replans += 1
             self.plan = self._plan(members)
-        elif any(m.vehicle != v.vehicle for m, v in zip(members, self.mission.fleet, strict=True)):
+        elif any(m.vehicle != v.vehicle or tuple(m.start) != tuple(v.start)
+                 for m, v in zip(members, self.mission.fleet, strict=True)):
             self.plan = self.first = self._plan(members)
         return self.plan, self.graph, self.known_now.copy()
 
@@ -673,7 +686,7 @@ def drive_fleet(mission: Mission, mission_path: Path, settings: PlannerSettings,
                 fleet.board.finished.add(i)
             # Keep granting this rover's time until the others have stopped theirs (else the fleet's clock stops).
             while conn is not None and len(fleet.board.finished) < n and alive():
-                pause(conn, STANDBY_S)
+                conn.recv_match(blocking=True, timeout=STANDBY_S)
         finally:
             if conn is not None:
                 conn.close()

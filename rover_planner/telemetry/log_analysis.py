@@ -289,13 +289,16 @@ def analyse(path: str | Path, progress: Callable[[float], None] | None = None, s
         p.t0 = int(batch.log_times.min()) if p.t0 is None else min(p.t0, int(batch.log_times.min()))
         p.t1 = max(p.t1, int(batch.log_times.max()))
         for cid in np.unique(ids[key_of[ids] == -2]):
-            key_of[cid] = _sequence_key(reader.channels[int(cid)], keys, p)
+            channel = reader.channels[int(cid)]
+            key_of[cid] = -1 if rover is not None and not _of_rover(channel, *rover) else \
+                _sequence_key(channel, keys, p)
         _sequence_gaps(p, key_of[ids], batch.sequences)
         for channel, record in batch.picked:
             handlers[channel.id](record)
         if progress is not None:
             progress(reader.position() / max(reader.size, 1))
-    p.counts = Counter({cid: int(counts[cid]) for cid in np.nonzero(counts)[0]})
+    p.counts = Counter({cid: int(counts[cid]) for cid in np.nonzero(counts)[0]
+                        if rover is None or _of_rover(reader.channels[int(cid)], *rover)})
     return _finish(p, reader)
 
 

@@ -374,7 +374,7 @@ class FleetRover(MissionRun):
     def _status(self) -> str:
         to_goal = "done" if self.done else "-"
         if self.position is not None and self.goals:
-            gx, gy = ((c + 0.5) * self.res for c in self.goals[-1])
+            gx, gy = ((c + 0.5) * self.res for c in self.goals[0])  # the next goal (a round trip ends at its start)
             to_goal = f"{math.hypot(gx - self.position[0], gy - self.position[1]):.0f} m"
         waiting = " waits" if self.complete and not self.done else ""
         return f"{self.name} {to_goal}{waiting}"
@@ -456,6 +456,7 @@ class FleetRover(MissionRun):
         self.board.post(self.index, "stopped", self.clock(), (0, here, self.heading, list(self.goals),
                                                              self.known.copy(), self.mission.vehicle))
         plan, graph, _ = self._await(lambda: self._new_plan(0))
+        self._said_plan("plan", plan)
         self._take(plan.routes[self.index], graph)
         self.plan_and_upload()
         self._start_route(fresh=True)
@@ -484,6 +485,7 @@ class FleetRover(MissionRun):
         plan, graph, known = self._await(lambda: self._new_plan(epoch))
         self.epoch, self.replan_asked = epoch, False
         self.summary.replans += 1
+        self._said_plan("replan", plan)
         self.known |= known
         self.inflated = inflate(self.known, self.mission.vehicle.radius_m / self.res)
         route = plan.routes[self.index]
@@ -497,6 +499,13 @@ class FleetRover(MissionRun):
             return
         self.plan_and_upload()
         self._start_route(fresh=True)
+
+    def _said_plan(self, kind: str, plan: FleetPlan) -> None:
+        """This rover's part of a fleet plan, in the log as a rover alone's plans are (for `replay`)."""
+        route = plan.routes[self.index]
+        self.log.event(kind, "info", f"fleet {kind} ({plan.method}): {len(route.cells)} cells, {route.travel_s:.1f} s "
+                       f"planned, {route.waits_s:.1f} s waiting for others", planning_ms=plan.planning_s * 1000.0,
+                       predicted_travel_s=route.travel_s, cells=len(route.cells))
 
     def _new_plan(self, epoch: int) -> tuple[FleetPlan, ActionGraph, np.ndarray] | None:
         """The fleet's plan for `epoch`, its graph and what the fleet knows, once made: the first rover makes

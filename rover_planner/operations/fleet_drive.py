@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,12 +42,9 @@ from typing import Any
 import numpy as np
 
 from rover_planner.common.errors import LinkError, LinkLostError, MissionTransferError, RoverPlannerError
-from rover_planner.mavlink.lockstep import GRANT, pause
-from rover_planner.mavlink.mission_protocol import mission_items
+from rover_planner.mavlink.lockstep import GRANT
 from rover_planner.mavlink.vehicle_commands import ROVER_MODES, set_mode
 from rover_planner.mavlink.vehicle_status import arm_when_ready, wait_ready
-from rover_planner.mission.geo import GeoPoint, cells_to_geo
-from rover_planner.mission.plan import home_point
 from rover_planner.mission.schema import Mission
 from rover_planner.operations.drive import STARTED_SIMULATOR_WAIT_S, DriveOptions, vehicle_link
 from rover_planner.operations.mission_runner import (
@@ -68,10 +66,10 @@ from rover_planner.telemetry.run_log import RunLog
 GAP_M = 0.3  # clearance planned between two footprints (fleet.py's gap_m), for the vehicles' tracking error
 SEEN_MARGIN_M = 0.15  # lidar points this far beyond another rover's footprint are still that rover
 LOOKAHEAD = 8  # cells ahead of the last one reached where the next arrival is looked for
+HISTORY = 64  # entries kept per rover and kind on the board (some 6 s of positions at the lidar's rate)
 ARRIVE_M = 0.05  # a rover has arrived in a cell when its centre is no further than this short of the cell's
 UPLOAD_S = 1.0  # what an extension's upload is reckoned to take (the rover drives on meanwhile)
 STANDBY_S = 0.1  # a rover done (or waiting for the others) lets this much of its link's time pass per look
-SETTLE_M_S = 0.05  # a rover stopped for a fleet replan: slower than this
 
 
 class FleetStopped(RoverPlannerError):
@@ -92,7 +90,7 @@ class FleetBoard:
     names: list[str]
     stepped: bool
     lock: threading.Lock = field(default_factory=threading.Lock)
-    entries: dict[tuple[int, str], list[tuple[float, Any]]] = field(default_factory=dict)
+    entries: dict[tuple[int, str], deque[tuple[float, Any]]] = field(default_factory=dict)
     failed: str | None = None  # the first error: every rover stops
     failed_by: int | None = None  # the rover that had it (None: the run itself, e.g. Ctrl-C)
     finished: set[int] = field(default_factory=set)  # rovers done with their goals
@@ -100,12 +98,14 @@ class FleetBoard:
     def post(self, rover: int, kind: str, stamp: float, value: Any) -> None:
         """Rover `rover` says `value` of `kind` at its link's time `stamp`."""
         with self.lock:
-            self.entries.setdefault((rover, kind), []).append((stamp, value))
+            # A read wants the latest entry stamped before the reader's previous grant answer, two windows back
+            # at most: a short history per kind is enough, and a long drive's positions are not all kept.
+            self.entries.setdefault((rover, kind), deque(maxlen=HISTORY)).append((stamp, value))
 
     def read(self, rover: int, kind: str, before: float, default: Any = None) -> Any:
         """What rover `rover` last said of `kind` with a stamp before `before` (the latest, when not stepped)."""
         with self.lock:
-            said = self.entries.get((rover, kind), [])
+            said = self.entries.get((rover, kind), ())
             for stamp, value in reversed(said):
                 if not self.stepped or stamp < before:
                     return value
@@ -184,20 +184,23 @@ class FleetRover(MissionRun):
         lock = getattr(self.conn, "lockstep", None)
         return self.acks[0] if lock is not None and lock.stepped else math.inf
 
-    def _time(self) -> float:
-        """When this rover's latest position was, on a clock all rovers share: the simulated fleet's (their
-        vehicles' own clocks are one), else the link clock (real vehicles' boot clocks differ)."""
-        return self.position_t if math.isfinite(self._before()) else self.clock()
+    def _shared(self, vehicle_t: float) -> float:
+        """The vehicle's time `vehicle_t` on a clock all rovers share: itself in the simulated fleet (their
+        clocks are one), else the link clock now (real vehicles' boot clocks differ)."""
+        return vehicle_t if math.isfinite(self._before()) else self.clock()
+
+    def _centre(self, k: int) -> list[float]:
+        """Metres east, north of the centre of its route's cell k."""
+        return ((self.cells[k] + 0.5) * self.res).tolist()
 
     def _reached(self, seq: int) -> None:
         # A goal counts only where the rover is: item numbers outlive an end moved on, so a report of the old
         # item (late, over a lossy link) must not pop the goal now there.
-        if self.route is not None and 1 <= seq < len(self.route.marks) and self.position is not None:
-            cell = self.cells[self.route.marks[seq]]
-            if math.dist(((cell + 0.5) * self.res).tolist(), self.position) > \
-                    self.mission.vehicle.acceptance_radius_m(self.res) + self.res:
-                return
-        super()._reached(seq)
+        far = self.route is not None and 1 <= seq < len(self.route.marks) and self.position is not None and \
+            math.dist(self._centre(self.route.marks[seq]), self.position) > \
+            self.mission.vehicle.acceptance_radius_m(self.res) + self.res
+        if not far:
+            super()._reached(seq)
 
     def _open_limit(self) -> int:
         """The last cell of its route the graph lets this rover reach now."""
@@ -240,20 +243,12 @@ class FleetRover(MissionRun):
         if self.route is not None and marks == list(self.route.marks) and not again:
             self.limit = limit
             return
-        points = cells_to_geo(self.mission.origin, self.cells[marks[1:]], self.res)
-        self.items = mission_items(home_point(self.mission), [GeoPoint(p.lat, p.lon, 0.0) for p in points],
-                                   self.vehicle.ardupilot)
-        report = self.client.upload(self.items, patience_s=self.ready_timeout_s if self.summary.uploads == 0
-                                    else 0.0)
+        self.upload_waypoints(self.cells[marks[1:]], self.ready_timeout_s if self.summary.uploads == 0 else 0.0,
+                              limit=limit)
         # Only now the route and its end are the vehicle's: what it said meanwhile was of the old ones.
         self.limit = limit
         self.route = MissionRoute(self.cells, np.array(marks))
         self.log.route(self.cells, self.cells[marks])
-        self.summary.uploads += 1
-        end = "its last goal" if limit == len(self.cells) - 1 else f"cell {limit} of {len(self.cells) - 1}"
-        self.log.event("upload", "info", f"uploaded {report.items} items, to {end} ({report.retries} retries) in "
-                       f"{report.seconds:.2f} s", items=report.items, retries=report.retries,
-                       seconds=report.seconds, bytes=report.bytes, limit=limit)
 
     def _start_route(self, fresh: bool = False) -> None:
         """The mission from its first item not yet reached (item 1 on a new route)."""
@@ -309,9 +304,8 @@ class FleetRover(MissionRun):
             return
         v = self.mission.vehicle
         if limit < len(self.cells) - 1 and self.position is not None:
-            end = (self.cells[self.limit] + 0.5) * self.res
             near = v.speed_m_s ** 2 / (2 * v.accel_m_s2) + v.speed_m_s * UPLOAD_S + v.radius_m
-            if math.dist(end.tolist(), self.position) > near and not self.complete:
+            if math.dist(self._centre(self.limit), self.position) > near and not self.complete:
                 return
         self._upload_to(limit)
         if self.complete:
@@ -339,7 +333,7 @@ class FleetRover(MissionRun):
         if self.position is None:
             return
         now = self.clock()
-        self.board.post(self.index, "pos", now, (*self.position, *self.velocity, self._time()))
+        self.board.post(self.index, "pos", now, (*self.position, *self.velocity, self._shared(self.position_t)))
         self.at = max(self.at, self._arrived())
         self.board.post(self.index, "at", now, (self.epoch, self.at))
         waiting = self.complete and not self.done
@@ -356,7 +350,7 @@ class FleetRover(MissionRun):
         p = np.array(self.position)
         at = self.at
         for j in range(self.at + 1, min(self.at + LOOKAHEAD, len(self.cells))):
-            centre = (self.cells[j] + 0.5) * self.res
+            centre = np.array(self._centre(j))
             move = (self.cells[j] - self.cells[j - 1]).astype(float)
             move /= np.hypot(*move)
             off = p - centre
@@ -365,8 +359,7 @@ class FleetRover(MissionRun):
                 break
             at = j
         end = self.stopped_end
-        if self.complete and end is not None and math.dist(((self.cells[end] + 0.5) * self.res).tolist(),
-                                                           self.position) <= \
+        if self.complete and end is not None and math.dist(self._centre(end), self.position) <= \
                 self.mission.vehicle.acceptance_radius_m(self.res) + ARRIVE_M:
             at = max(at, end)
         return at
@@ -387,7 +380,7 @@ class FleetRover(MissionRun):
             said = self.board.read(j, "pos", self._before())
             if said is None:
                 continue
-            there = _carried(said, self._time())
+            there = _carried(said, self._shared(self.position_t))
             gap = math.dist(there, self.position) - self.mission.vehicle.radius_m - self.fleet.radii[j]
             if gap < GAP_M:
                 self.fleet.least_gap(gap)
@@ -406,7 +399,7 @@ class FleetRover(MissionRun):
             if j == self.index or not len(points):
                 continue
             said = self.board.read(j, "pos", self._before(), self.fleet.starts[j])
-            x, y = _carried(said, t if math.isfinite(self._before()) else self.clock())
+            x, y = _carried(said, self._shared(t))
             out |= np.hypot(points[:, 0] - x, points[:, 1] - y) < self.fleet.radii[j] + SEEN_MARGIN_M
         return out
 
@@ -422,23 +415,15 @@ class FleetRover(MissionRun):
                 self.board.post(self.index, "replan", self.clock(), self.epoch + 1)
                 self._notice("fleet_replan", "its route crosses what it found: every rover stops and the fleet is "
                              "planned again", "info")
+        if not self._replan_wanted():
+            super().act()
         try:
             if self._replan_wanted():
                 self._fleet_replan()
-                return
-        except LinkError:
-            if not (self.link_lost or self.recover_why):
-                raise
-            self.recover_why = self.recover_why or "link back"  # the replan's stop and upload once it is back
-            return
-        super().act()
-        if not self.link_lost and self.recover_why is None:
-            try:
+            elif not self.link_lost and self.recover_why is None:
                 self._extend()
-            except LinkError:
-                if not (self.link_lost or self.recover_why):
-                    raise
-                self.recover_why = self.recover_why or "link back"  # recovery verifies what the vehicle holds
+        except LinkError:
+            self.transfer_cut()  # the replan (asked again) or the extension once the link is back
 
     # --- the fleet's replans -------------------------------------------------------------------
 
@@ -474,10 +459,7 @@ class FleetRover(MissionRun):
         epoch = self.epoch + 1
         set_mode(self.conn, self.vehicle, "HOLD", timeout_s=0.1, retries=20)
         self.mode = ROVER_MODES["HOLD"]
-        deadline = self.clock() + self.mission.vehicle.speed_m_s / self.mission.vehicle.accel_m_s2 + 2.0
-        while math.hypot(*self.velocity) > SETTLE_M_S and self.clock() < deadline:
-            pause(self.conn, STANDBY_S)
-        self._fresh_position()
+        self._stand_still()  # the fleet is planned from where each rover stands, not from where it braked
         # A rover done stays where it stands, unless the fleet needs it out of the way for a while.
         self.board.post(self.index, "stopped", self.clock(), (epoch, self._here(), self.heading,
                                                              list(self.goals) or [self._here()],

@@ -237,17 +237,21 @@ class MissionRun:
         self.route = MissionRoute(cells, marks)
         self.current = 1  # the old mission's progress, reported while this one goes up, is not this route's
         self.log.route(cells, cells[marks])
-        points = cells_to_geo(self.mission.origin, cells[marks[1:]], self.res)
-        items = mission_items(home_point(self.mission), [GeoPoint(p.lat, p.lon, 0.0) for p in points],
-                              self.vehicle.ardupilot)
-        self.items = items  # what the vehicle should hold: if the upload is cut short, recovery sees it does not
-        report = self.client.upload(items, patience_s=0.0 if replan else self.ready_timeout_s)
+        self.upload_waypoints(cells[marks[1:]], patience_s=0.0 if replan else self.ready_timeout_s)
         self.replan_s = [*self.replan_s[1 - UPLOADS_SEEN:], self.clock() - c0]
+        self.current = 1
+
+    def upload_waypoints(self, waypoints: np.ndarray, patience_s: float, **figures: Any) -> None:
+        """Upload waypoint cells (after ArduPilot's home, item 0) as the vehicle's mission, counted and logged
+        (`figures`: more for the log's upload event); `patience_s` for a vehicle not ready to take it yet."""
+        points = cells_to_geo(self.mission.origin, waypoints, self.res)
+        self.items = mission_items(home_point(self.mission), [GeoPoint(p.lat, p.lon, 0.0) for p in points],
+                                   self.vehicle.ardupilot)  # what the vehicle should hold: if the upload is cut
+        report = self.client.upload(self.items, patience_s=patience_s)  # short, recovery sees it does not
+        self.summary.uploads += 1
         self.log.event("upload", "info", f"uploaded {report.items} items ({report.retries} retries) in "
                        f"{report.seconds:.2f} s", items=report.items, retries=report.retries, seconds=report.seconds,
-                       bytes=report.bytes)
-        self.summary.uploads += 1
-        self.current = 1
+                       bytes=report.bytes, **figures)
 
     # --- following ---------------------------------------------------------------------
 
@@ -406,10 +410,15 @@ class MissionRun:
                 self.blocked = self.collided = False
                 self._replan(resume)
         except LinkError:
-            if not (self.link_lost or self.recover_why):
-                raise
-            self.log.event("transfer_cut", "warning", "a transfer cut short by the lost link: retried when it is back")
-            self.recover_why = self.recover_why or "link back"
+            self.transfer_cut()
+
+    def transfer_cut(self) -> None:
+        """In an `except LinkError`: a transfer cut short by the lost link is retried once it is back (recovery
+        verifies what the vehicle holds); any other link error is raised again."""
+        if not (self.link_lost or self.recover_why):
+            raise
+        self.log.event("transfer_cut", "warning", "a transfer cut short by the lost link: retried when it is back")
+        self.recover_why = self.recover_why or "link back"
 
     def _start_route(self, fresh: bool = False) -> None:
         """The route just uploaded, from its item 1 (MissionClient.start_over): out of AUTO first for a `fresh`

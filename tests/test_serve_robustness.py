@@ -32,7 +32,7 @@ def serving(mission: Mission, sim: Simulator, gcs_ports: list[int],
     service = PlannerService(mission, f"udpout:127.0.0.1:{sim.link.address[1]}",
                              [f"udpin:127.0.0.1:{p}" for p in gcs_ports])
     if limit is not None:
-        service.limit = limit
+        service.stations.limit = limit
     with in_thread(service.run, service.stop, service.close):
         yield service
 
@@ -113,7 +113,7 @@ def test_a_flooding_ground_station_is_limited_and_the_others_still_served():
                     flood.kill()
                     flood.wait(timeout=10)
                 gcs.close()
-            dropped = dict(service.limit.dropped)
+            dropped = dict(service.stations.limit.dropped)
     assert sent > 50_000  # the flood really was one
     assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
     assert texts == ["flood on gcs link 0: frames dropped"]  # once

@@ -35,13 +35,21 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.common.errors import LinkError, LinkLostError, MissionTransferError, RoverPlannerError
+from rover_planner.common.errors import (
+    LinkError,
+    LinkLostError,
+    MissionTransferError,
+    NoRouteError,
+    PlanningError,
+    RoverPlannerError,
+)
 from rover_planner.mavlink.lockstep import GRANT
 from rover_planner.mavlink.vehicle_commands import ROVER_MODES, set_mode
 from rover_planner.mavlink.vehicle_status import arm_when_ready, wait_ready
@@ -58,9 +66,10 @@ from rover_planner.operations.mission_runner import (
 from rover_planner.operations.sitl_process import SitlProcess
 from rover_planner.planning.action_graph import ActionGraph, action_graph
 from rover_planner.planning.fleet import FleetMember, FleetPlan, TimedRoute, plan_fleet
-from rover_planner.planning.grid import inflate
-from rover_planner.planning.route import turning_point_indices
-from rover_planner.planning.settings import PlannerSettings
+from rover_planner.planning.grid import GridMap, inflate
+from rover_planner.planning.planner import plan_route
+from rover_planner.planning.route import route_metrics, turning_point_indices
+from rover_planner.planning.settings import PlannerSettings, VehicleSettings
 from rover_planner.telemetry.run_log import RunLog
 
 GAP_M = 0.3  # clearance planned between two footprints (fleet.py's gap_m), for the vehicles' tracking error
@@ -117,6 +126,41 @@ class FleetBoard:
                 self.failed, self.failed_by = text, rover
 
 
+@dataclass(frozen=True)
+class RoverStop:
+    """Where a rover stopped for a fleet plan (`epoch`), and what it brings to it.
+
+    Attributes:
+        epoch (int): the fleet plan it stopped for (0: the first).
+        cell (tuple[int, int]): where it stands.
+        heading (float | None): its compass heading there.
+        goals (list[tuple[int, int]]): its goals left (a rover done: where it stands).
+        known (np.ndarray): what it has found, blocked[y, x].
+        vehicle (VehicleSettings): how it drives (as read from it).
+        instead (list[tuple[int, int]] | None, None): a go-to asked for `goals`; these are its goals should
+            the fleet find no plan with them (the go-to is refused, not the fleet stopped).
+    """
+
+    epoch: int
+    cell: tuple[int, int]
+    heading: float | None
+    goals: list[tuple[int, int]]
+    known: np.ndarray
+    vehicle: VehicleSettings
+    instead: list[tuple[int, int]] | None = None
+
+
+class Replanned(NamedTuple):
+    """A fleet plan as every rover takes it: the plan, its graph, what the fleet knows, and the go-tos it
+    refused (rover indices, and why)."""
+
+    plan: FleetPlan
+    graph: ActionGraph
+    known: np.ndarray
+    refused: frozenset[int] = frozenset()
+    why: str = ""
+
+
 @dataclass
 class FleetSummary:
     """The fleet's figures: one RunSummary per rover (in the mission's order) and the fleet's."""
@@ -156,6 +200,11 @@ class FleetRover(MissionRun):
         self._wait_mark: float | None = None  # when it last stood waiting at the end of its mission
         self.spells: dict[int, list[float]] = {}  # other rover -> [start s, least gap m] while too close
         self.replan_asked = False
+        # Served (fleet_service.py): go-tos to take, (frame, cell) as they came, and how each is answered.
+        self.asked: deque[tuple[Any, tuple[int, int]]] = deque()
+        self.answer: Callable[[Any, int, tuple[int, str]], None] = lambda msg, result, text: None
+        self.goto: tuple[Any, list[tuple[int, int]]] | None = None  # the go-to in hand, and the goals before it
+        self.serving = False  # stands by for go-tos until the service stops, rather than until all are done
         self._take(fleet.plan.routes[index], fleet.graph)  # until the vehicles have said how they drive (start)
 
     # --- the route and its mission ------------------------------------------------------------
@@ -416,6 +465,8 @@ class FleetRover(MissionRun):
                 self._notice("fleet_replan", "its route crosses what it found: every rover stops and the fleet is "
                              "planned again", "info")
         if not self._replan_wanted():
+            self._take_goto()
+        if not self._replan_wanted():
             super().act()
         try:
             if self._replan_wanted():
@@ -438,17 +489,24 @@ class FleetRover(MissionRun):
         if here != tuple(self.mission.start):
             self._notice("not_at_start", f"vehicle {self.vehicle.sysid} stands at {list(here)}, not at its start "
                          f"{list(self.mission.start)}: the fleet is planned from where it is")
-        self.board.post(self.index, "stopped", self.clock(), (0, here, self.heading, list(self.goals),
-                                                             self.known.copy(), self.mission.vehicle))
-        plan, graph, _ = self._await(lambda: self._new_plan(0))
-        self._said_plan("plan", plan)
-        self._take(plan.routes[self.index], graph)
-        self.plan_and_upload()
-        self._start_route(fresh=True)
-        arm_when_ready(self.conn, self.vehicle, self.arm_timeout_s, show=self._line)
+        self.board.post(self.index, "stopped", self.clock(), RoverStop(0, here, self.heading, list(self.goals),
+                                                                      self.known.copy(), self.mission.vehicle))
+        made = self._await(lambda: self._new_plan(0))
+        self._said_plan("plan", made.plan)
+        self._take(made.plan.routes[self.index], made.graph)
+        if len(self.cells) > 1 or self.goals:  # (a rover served stands where it is until a go-to)
+            self.plan_and_upload()
+            self._start_route(fresh=True)
+            self._go()
+
+    def _go(self) -> None:
+        """Arm (waiting out its arming checks) and AUTO: travel counts from the first time."""
+        if not self.armed:
+            arm_when_ready(self.conn, self.vehicle, self.arm_timeout_s, show=self._line)
         set_mode(self.conn, self.vehicle, "AUTO")
         self.mode = ROVER_MODES["AUTO"]
-        self.started_s = self.sim_time_s
+        if self.started_s is None:
+            self.started_s = self.sim_time_s
 
     def _replan_wanted(self) -> bool:
         return any(self.board.read(j, "replan", self._before(), 0) > self.epoch or
@@ -461,26 +519,34 @@ class FleetRover(MissionRun):
         self.mode = ROVER_MODES["HOLD"]
         self._stand_still()  # the fleet is planned from where each rover stands, not from where it braked
         # A rover done stays where it stands, unless the fleet needs it out of the way for a while.
-        self.board.post(self.index, "stopped", self.clock(), (epoch, self._here(), self.heading,
-                                                             list(self.goals) or [self._here()],
-                                                             self.known.copy(), self.mission.vehicle))
-        plan, graph, known = self._await(lambda: self._new_plan(epoch))
+        here = self._here()
+        asked = self.goto[1] if self.goto is not None else None
+        self.board.post(self.index, "stopped", self.clock(), RoverStop(
+            epoch, here, self.heading, list(self.goals) or [here], self.known.copy(), self.mission.vehicle,
+            None if asked is None else asked or [here]))
+        made = self._await(lambda: self._new_plan(epoch))
         self.epoch, self.replan_asked = epoch, False
         self.summary.replans += 1
-        self._said_plan("replan", plan)
-        self.known |= known
+        self._said_plan("replan", made.plan)
+        self.known |= made.known
         self.inflated = inflate(self.known, self.mission.vehicle.radius_m / self.res)
-        route = plan.routes[self.index]
+        route = made.plan.routes[self.index]
+        goto, self.goto = self.goto, None
+        if goto is not None and self.index in made.refused:
+            self.goals = goto[1]
         if self.done and len(route.cells) > 1:
             self.goals = [tuple(int(c) for c in route.cells[-1])]  # it makes way, and comes back
             with self.board.lock:
                 self.board.finished.discard(self.index)
             self.log.event("make_way", "info", "done, but in the way: it makes way and comes back")
-        self._take(route, graph)
-        if self.done:
-            return
-        self.plan_and_upload()
-        self._start_route(fresh=True)
+        self._take(route, made.graph)
+        if not self.done:
+            self.plan_and_upload()
+            self._start_route(fresh=True)
+            if self.started_s is None or not self.armed:  # (a rover served: its first go-to, or made to make way)
+                self._go()
+        if goto is not None:
+            self._answer_goto(goto[0], made)
 
     def _said_plan(self, kind: str, plan: FleetPlan) -> None:
         """This rover's part of a fleet plan, in the log as a rover alone's plans are (for `replay`)."""
@@ -489,31 +555,34 @@ class FleetRover(MissionRun):
                        f"planned, {route.waits_s:.1f} s waiting for others", planning_ms=plan.planning_s * 1000.0,
                        predicted_travel_s=route.travel_s, cells=len(route.cells))
 
-    def _new_plan(self, epoch: int) -> tuple[FleetPlan, ActionGraph, np.ndarray] | None:
+    def _new_plan(self, epoch: int) -> Replanned | None:
         """The fleet's plan for `epoch`, its graph and what the fleet knows, once made: the first rover makes
         it, when every rover has stopped."""
         if self.index == 0:
             stops = [self.board.read(j, "stopped", self._before()) for j in range(len(self.board.names))]
-            if any(s is None or s[0] != epoch for s in stops):
+            if any(s is None or s.epoch != epoch for s in stops):
                 return None
             made = self.fleet.replan(epoch, stops)
             self.board.post(0, "plan", self.clock(), (epoch, made))
             if epoch > 0:
-                plan = made[0]
+                plan = made.plan
                 self._line(f"fleet planned again ({plan.method}, {plan.planning_s * 1000:.0f} ms): sum "
                            f"{plan.sum_s:.1f} s, makespan {plan.makespan_s:.1f} s")
             return made
         said = self.board.read(0, "plan", self._before())
         return said[1] if said is not None and said[0] == epoch else None
 
-    def _await(self, ready: Callable[[], Any]) -> Any:
-        """Let the link's time pass (granting it, handling what comes) until `ready()` gives something."""
-        deadline = time.monotonic() + self.timeout_s
+    def _await(self, ready: Callable[[], Any], timeout_s: float | None = None) -> Any:
+        """Let the link's time pass (granting it, handling what comes) until `ready()` gives something, for
+        `timeout_s` wall seconds at most (default the run's timeout)."""
+        deadline = time.monotonic() + (self.timeout_s if timeout_s is None else timeout_s)
         while time.monotonic() < deadline:
             if self.board.failed is not None:
                 raise FleetStopped(f"{self.name} stops: {self.board.failed}")
             if not self.alive():
                 raise LinkLostError("the simulator exited")
+            if self.clock() - self.last_heartbeat > self.link_timeout_s:
+                raise LinkLostError(f"no heartbeat from vehicle {self.vehicle.sysid} for {self.link_timeout_s:g} s")
             got = ready()
             if got is not None:
                 return got
@@ -522,6 +591,57 @@ class FleetRover(MissionRun):
             # clock with it, so a wait for it to move on (pause()) would stall.
             self.conn.recv_match(blocking=True, timeout=STANDBY_S)
         raise LinkLostError(f"the fleet did not go on within {self.timeout_s:g} s")
+
+    # --- go-tos, when served ------------------------------------------------------------------
+
+    def _take_goto(self) -> None:
+        """The next go-to asked of this rover: refused at once when the rover alone has no route there on what
+        it knows; else its goal, and the fleet stops and is planned again for it (answered in `_answer_goto`)."""
+        if not self.asked:
+            return
+        msg, cell = self.asked.popleft()
+        warn = mavlink.MAV_SEVERITY_WARNING
+        here = self._here()
+        if cell == here and self.done:
+            self.answer(msg, mavlink.MAV_RESULT_ACCEPTED, (mavlink.MAV_SEVERITY_INFO, "route: there already"))
+            return
+        try:
+            plan_route(GridMap(self.known, self.res), here, [cell], self.heading, self.settings,
+                       self.mission.vehicle, self.position)
+        except PlanningError as err:
+            self.answer(msg, mavlink.MAV_RESULT_FAILED, (warn, f"no route: {err}"))
+            return
+        self.goto = (msg, list(self.goals))
+        self.goals = [cell]
+        with self.board.lock:
+            self.board.finished.discard(self.index)
+        self.replan_asked = True
+        self.board.post(self.index, "replan", self.clock(), self.epoch + 1)
+        self._notice("goto", f"go-to {list(cell)}: every rover stops and the fleet is planned again", "info")
+
+    def _answer_goto(self, msg: Any, made: Replanned) -> None:
+        """What became of the go-to in hand once the fleet has its new plan (and this rover its mission)."""
+        if self.index in made.refused:
+            self.answer(msg, mavlink.MAV_RESULT_FAILED, (mavlink.MAV_SEVERITY_WARNING,
+                                                          f"no route for the fleet: {made.why}"))
+            return
+        route = made.plan.routes[self.index]
+        m = route_metrics(route.cells, self.res, 0.0, self.heading)
+        items = len({k for k in self.turns | self.goal_cells if k > 0})
+        self.answer(msg, mavlink.MAV_RESULT_ACCEPTED, (mavlink.MAV_SEVERITY_INFO, (
+            f"route: {items} waypoints, {m.turns} turns, {m.length_m:.1f} m, {route.travel_s:.1f} s with the fleet "
+            f"({route.waits_s:.1f} s waiting for others)")))
+
+    def serve(self) -> None:
+        """Served: stand where it is until a go-to (or the fleet, to make way) gives it somewhere to go, drive
+        there, and again, until the service stops (FleetStopped)."""
+        self.serving = True
+        self.start()
+        self.last_heartbeat = self.clock()
+        while True:
+            if self.done:
+                self._await(self._standing_by, math.inf)
+            self.follow(self.timeout_s)
 
     # --- the whole drive -----------------------------------------------------------------------
 
@@ -546,11 +666,13 @@ class FleetRover(MissionRun):
     def _standing_by(self) -> str | None:
         """Done: joins the fleet's replans; "all done" once every rover is, "again" when a replan has it make
         way for others."""
+        if not self._replan_wanted():
+            self._take_goto()
         if self._replan_wanted():
             self._fleet_replan()
         if not self.done:
             return "again"
-        return "all done" if len(self.board.finished) == len(self.board.names) else None
+        return "all done" if not self.serving and len(self.board.finished) == len(self.board.names) else None
 
 
 def _carried(said: tuple[float, float, float, float, float], t: float) -> tuple[float, float]:
@@ -588,21 +710,30 @@ class Fleet:
         self.graph = action_graph(plan, GAP_M)
         return plan
 
-    def replan(self, epoch: int, stops: list[Any]) -> tuple[FleetPlan, ActionGraph, np.ndarray]:
-        """The fleet planned again from where every rover stopped (each stop: epoch, cell, heading, goals left,
-        what it knows, its vehicle settings), on what all of them know; the plan, its graph and that grid.
-        Epoch 0 is the start: planned again only where a vehicle drives otherwise than the mission says."""
+    def replan(self, epoch: int, stops: list[RoverStop]) -> Replanned:
+        """The fleet planned again from where every rover stopped, on what all of them know. Epoch 0 is the
+        start: planned again only where a vehicle drives otherwise than the mission says. When the goals of
+        go-tos leave the fleet no plan, those go-tos are refused: planned with the goals the rovers had."""
         for stop in stops:
-            self.known_now |= stop[4]
-        members = [FleetMember(v.name, cell, tuple(goals), heading, vehicle)
-                   for v, (_, cell, heading, goals, _, vehicle) in zip(self.mission.fleet, stops, strict=True)]
+            self.known_now |= stop.known
+        members = [FleetMember(v.name, s.cell, tuple(s.goals), s.heading, s.vehicle)
+                   for v, s in zip(self.mission.fleet, stops, strict=True)]
+        refused, why = frozenset[int](), ""
         if epoch > 0:
             self.replans += 1
-            self.plan = self._plan(members)
+            try:
+                self.plan = self._plan(members)
+            except NoRouteError as err:
+                refused = frozenset(i for i, s in enumerate(stops) if s.instead is not None)
+                if not refused:
+                    raise
+                why = str(err)
+                self.plan = self._plan([m if s.instead is None else replace(m, goals=tuple(s.instead))
+                                        for m, s in zip(members, stops, strict=True)])
         elif any(m.vehicle != v.vehicle or tuple(m.start) != tuple(v.start)
                  for m, v in zip(members, self.mission.fleet, strict=True)):
             self.plan = self.first = self._plan(members)
-        return self.plan, self.graph, self.known_now.copy()
+        return Replanned(self.plan, self.graph, self.known_now.copy(), refused, why)
 
     def count_violation(self) -> None:
         with self._gap_lock:
@@ -611,6 +742,64 @@ class Fleet:
     def least_gap(self, gap: float) -> None:
         with self._gap_lock:
             self.min_gap = gap if self.min_gap is None else min(self.min_gap, gap)
+
+
+class FleetCrew:
+    """A thread per rover of `fleet`: each opens its link (`link(i)`: connection and vehicle), makes its
+    FleetRover (`make(i, conn, vehicle)`) and runs `job` on it (its result kept in `results`). The first
+    error stops every rover (each HOLDs) and is kept in `errors`; a rover stopped keeps its link's time
+    granted until all have, else a lock-stepped fleet's clock would stop under the others."""
+
+    def __init__(self, fleet: Fleet, link: Callable[[int], tuple[Any, Any]],
+                 make: Callable[[int, Any, Any], FleetRover], job: Callable[[FleetRover], Any],
+                 alive: Callable[[], bool]) -> None:
+        self.fleet, self.link, self.make, self.job, self.alive = fleet, link, make, job, alive
+        n = len(fleet.board.names)
+        self.rovers: list[FleetRover | None] = [None] * n
+        self.results: list[Any] = [None] * n
+        self.errors: list[BaseException | None] = [None] * n
+        self.threads = [threading.Thread(target=self._one, args=(i,), name=f"rover-{name}", daemon=True)
+                        for i, name in enumerate(fleet.board.names)]
+
+    def start(self) -> None:
+        for t in self.threads:
+            t.start()
+
+    def running(self) -> bool:
+        return any(t.is_alive() for t in self.threads)
+
+    def join(self, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        for t in self.threads:
+            t.join(max(deadline - time.monotonic(), 0.0))
+
+    def first_error(self) -> BaseException | None:
+        """The error that stopped the fleet: the rover's that had it first, else any."""
+        by = self.fleet.board.failed_by
+        return self.errors[by] if by is not None else next((e for e in self.errors if e is not None), None)
+
+    def _one(self, i: int) -> None:
+        board = self.fleet.board
+        name = board.names[i]
+        conn = None
+        try:
+            conn, vehicle = self.link(i)
+            rover = self.rovers[i] = self.make(i, conn, vehicle)
+            self.results[i] = self.job(rover)
+        except BaseException as e:  # raised again by the caller, once every rover has stopped
+            self.errors[i] = e
+            if not isinstance(e, FleetStopped):
+                board.fail(f"{name}: {e}", i)
+            rover = self.rovers[i]
+            if rover is not None and self.alive():  # (a simulator gone answers no HOLD)
+                rover.hold()
+            with board.lock:
+                board.finished.add(i)
+            while conn is not None and len(board.finished) < len(board.names) and self.alive():
+                conn.recv_match(blocking=True, timeout=STANDBY_S)
+        finally:
+            if conn is not None:
+                conn.close()
 
 
 def drive_fleet(mission: Mission, mission_path: Path, settings: PlannerSettings, known: str, log: RunLog,
@@ -632,10 +821,6 @@ def drive_fleet(mission: Mission, mission_path: Path, settings: PlannerSettings,
     sitl = None if urls else SitlProcess(mission_path, options.speedup, list(options.sitl_args),
                                          signing_key=options.signing_key, vehicles=n)
     wait_s = options.wait_s if sitl is None else max(options.wait_s, STARTED_SIMULATOR_WAIT_S)
-    summaries: list[RunSummary | None] = [None] * n
-    rovers: list[FleetRover | None] = [None] * n
-    errors: list[BaseException | None] = [None] * n
-    threads: list[threading.Thread] = []
 
     def alive() -> bool:
         return sitl is None or sitl.exited() is None
@@ -655,33 +840,16 @@ def drive_fleet(mission: Mission, mission_path: Path, settings: PlannerSettings,
                     status[i] = text
         return say
 
-    def one(i: int) -> None:
-        v = mission.fleet[i]
-        conn = None
-        try:
-            conn, vehicle = vehicle_link(urls[i], options.gcs_sysid, wait_s, log.recorder, options.signing_key,
-                                         stepped, alive, name=f"vehicle{v.sysid}")
-            rover = rovers[i] = FleetRover(i, fleet, conn, vehicle, mission.rover(i), settings,
-                                           timeout_s=options.timeout_s, alive=alive, show=shown(i),
-                                           log=RunLog(log.recorder, mission.rover(i), v.name),
-                                           ready_timeout_s=options.ready_timeout_s,
-                                           arm_timeout_s=options.arm_timeout_s)
-            summaries[i] = rover.drive()
-        except BaseException as e:  # raised again by the caller, once every rover has stopped
-            errors[i] = e
-            if not isinstance(e, FleetStopped):
-                fleet.board.fail(f"{v.name}: {e}", i)
-            if rovers[i] is not None and alive():  # (a simulator gone answers no HOLD)
-                rovers[i].hold()  # type: ignore[union-attr]
-            with fleet.board.lock:
-                fleet.board.finished.add(i)
-            # Keep granting this rover's time until the others have stopped theirs (else the fleet's clock stops).
-            while conn is not None and len(fleet.board.finished) < n and alive():
-                conn.recv_match(blocking=True, timeout=STANDBY_S)
-        finally:
-            if conn is not None:
-                conn.close()
+    def link(i: int) -> tuple[Any, Any]:
+        return vehicle_link(urls[i], options.gcs_sysid, wait_s, log.recorder, options.signing_key, stepped, alive,
+                            name=f"vehicle{mission.fleet[i].sysid}")
 
+    def make(i: int, conn: Any, vehicle: Any) -> FleetRover:
+        return FleetRover(i, fleet, conn, vehicle, mission.rover(i), settings, timeout_s=options.timeout_s,
+                          alive=alive, show=shown(i), log=RunLog(log.recorder, mission.rover(i), mission.fleet[i].name),
+                          ready_timeout_s=options.ready_timeout_s, arm_timeout_s=options.arm_timeout_s)
+
+    crew = FleetCrew(fleet, link, make, FleetRover.drive, alive)
     try:
         if sitl is not None:
             sitl.wait_ready()
@@ -689,20 +857,14 @@ def drive_fleet(mission: Mission, mission_path: Path, settings: PlannerSettings,
                 sitl.stop()
                 raise LinkLostError(f"the simulator did not start its {n} rovers: {sitl.error()}")
             urls = sitl.urls
-        threads += [threading.Thread(target=one, args=(i,), name=f"rover-{mission.fleet[i].name}", daemon=True)
-                    for i in range(n)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            while t.is_alive():
-                t.join(0.5)
-                with lock:
-                    out("  ".join(x for x in status if x))
+        crew.start()
+        while crew.running():
+            crew.join(0.5)
+            with lock:
+                out("  ".join(x for x in status if x))
     except BaseException as e:  # Ctrl-C (or anything else here): every rover HOLDs before we go
         fleet.board.fail("interrupted (Ctrl-C)" if isinstance(e, KeyboardInterrupt) else str(e))
-        deadline = time.monotonic() + 10.0
-        for t in threads:
-            t.join(max(deadline - time.monotonic(), 0.0))
+        crew.join(10.0)
         if not isinstance(e, KeyboardInterrupt):
             raise
         log.event("interrupted", "warning", "interrupted (Ctrl-C); every rover is told to HOLD")
@@ -710,17 +872,16 @@ def drive_fleet(mission: Mission, mission_path: Path, settings: PlannerSettings,
     finally:
         if sitl is not None:
             sitl.stop()
-    by = fleet.board.failed_by
-    first = errors[by] if by is not None else next((e for e in errors if e is not None), None)
+    first = crew.first_error()
     if first is not None and sitl is not None and sitl.exited() not in (None, 0):
         first = LinkLostError(f"the simulator exited with code {sitl.exited()}: {sitl.error()}")
     if first is not None:
         log.event("error", "error", str(first))
         raise first
-    done = [s for s in summaries if s is not None]
+    done = [s for s in crew.results if s is not None]
     if len(done) < n:
         raise LinkLostError("the fleet's drive ended with rovers unaccounted for")
-    result = FleetSummary([v.name for v in mission.fleet], done, [r.waits_s for r in rovers if r is not None],
+    result = FleetSummary([v.name for v in mission.fleet], done, [r.waits_s for r in crew.rovers if r is not None],
                           fleet.first.sum_s, fleet.first.lower_bound_s, fleet.planning_ms,
                           fleet.replans, fleet.violations, fleet.min_gap,
                           time.monotonic() - wall0)

@@ -131,6 +131,8 @@ def test_any_plan_keeps_the_rovers_apart(problem):
      "b: starts on the same cell as a, [0, 0]"),
     ([FleetMember("a", (0, 0), ((3, 0),)), FleetMember("b", (1, 0), ((3, 0),))],
      "b: ends on the same cell as a, [3, 0]"),
+    ([FleetMember("a", (0, 0), ((3, 0),)), FleetMember("b", (0, 1), ((3, 1),))],
+     "b: its end [3, 1] is 1.00 m from a's, [3, 0]: two rovers cannot both stay there (they need 1.30 m)"),
     ([FleetMember("a", (0, 0), ((2, 1),))], "a: goal [2, 1] is inside an obstacle (or off the map)"),
     ([FleetMember("a", (0, 0), ((9, 0),))], "a: goal [9, 0] is inside an obstacle (or off the map)"),
 ])

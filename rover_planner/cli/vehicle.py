@@ -217,10 +217,15 @@ def _violations(s: RunSummary) -> str:
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
+    from rover_planner.operations.fleet_service import FleetService
     from rover_planner.operations.service import PlannerService
     from rover_planner.telemetry.run_log import RunLog
 
-    mission = load_one_rover(args.mission)
+    mission = load_mission(args.mission)
+    links = args.vehicle.split(",")
+    if len(links) != max(len(mission.fleet), 1):
+        raise InputError(args.mission, "vehicles", f"{len(mission.fleet) or 1} rover(s)",
+                         f"--vehicle names {len(links)} connection(s): give one per rover, comma-separated")
     prepare_core()
     rec = _open_recorder(args, "serve")
     log = RunLog(rec, mission)
@@ -229,18 +234,29 @@ def cmd_serve(args: argparse.Namespace) -> int:
         key = _signing_key(args)
         if args.sign_gcs and key is None:
             raise InputError("serve", "--sign-gcs", "", "needs a signing key (--signing-key, ...)")
-        service = PlannerService(mission, args.vehicle, args.gcs, args.known, args.gcs_sysid, args.wait, log=log,
-                                 signing_key=key, sign_gcs=args.sign_gcs, allowed_gcs=args.allow_gcs,
-                                 ready_timeout_s=args.ready_timeout, arm_timeout_s=args.arm_timeout)
+        options = dict(known=args.known, sysid=args.gcs_sysid, wait_s=args.wait, log=log, signing_key=key,
+                       sign_gcs=args.sign_gcs, allowed_gcs=args.allow_gcs, ready_timeout_s=args.ready_timeout,
+                       arm_timeout_s=args.arm_timeout)
+        service: FleetService | PlannerService
+        if mission.fleet:
+            service = FleetService(mission, links, args.gcs, **options)  # type: ignore[arg-type]
+            who = f"the fleet's {len(links)} vehicles ({', '.join(f'{v.name} {v.sysid}' for v in mission.fleet)})"
+            what = "go-tos to each are planned around the others"
+        else:
+            service = PlannerService(mission, args.vehicle, args.gcs, **options)  # type: ignore[arg-type]
+            who, what = f"vehicle {service.vehicle.sysid} ({args.vehicle})", "go-to commands are planned"
         signal.signal(signal.SIGTERM, lambda *_: service.stop())
-        print(f"rover-planner: serving vehicle {service.vehicle.sysid} ({args.vehicle}) to {', '.join(args.gcs)}; "
-              "go-to commands are planned", flush=True)
+        print(f"rover-planner: serving {who} to {', '.join(args.gcs)}; {what}", flush=True)
         try:
             service.run()
         except KeyboardInterrupt:
             pass
         finally:
             service.close()
+        error = service.error() if isinstance(service, FleetService) else None
+        if error is not None:
+            log.event("error", "error", str(error))
+            raise error
     finally:
         _close_recorder(rec)
     return 0

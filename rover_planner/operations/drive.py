@@ -51,23 +51,25 @@ class DriveOptions:
 
 
 def one_rover(mission: Mission) -> Mission:
-    """`mission`, if it has one rover: a fleet mission (`vehicles:`) is refused (InputError, exit 2), since
-    fleets can be planned but not yet driven."""
+    """`mission`, if it has one rover: a fleet mission (`vehicles:`) is refused (InputError, exit 2) where a
+    command has no fleet's part yet."""
     if mission.fleet:
         raise InputError(mission.source, "vehicles", f"{len(mission.fleet)} rovers",
-                         "a fleet mission is planned and driven (rover-planner plan, run), not yet uploaded, "
-                         "served or compared")
+                         "a fleet mission is planned, driven and served (rover-planner plan, run, serve), not "
+                         "yet uploaded or compared")
     return mission
 
 
 def vehicle_link(url: str, gcs_sysid: int, wait_s: float, rec: Recorder | None,
                  signing_key: bytes | None = None, lockstep: bool = False,
-                 alive: Callable[[], bool] = lambda: True, name: str = "vehicle") -> tuple[Any, Any]:
+                 alive: Callable[[], bool] = lambda: True, name: str = "vehicle",
+                 compid: int = mavlink.MAV_COMP_ID_MISSIONPLANNER, option: str = "--connect") -> tuple[Any, Any]:
     """Connect, record the link, find the vehicle, and ask it for its AUTOPILOT_VERSION (for the log; asked
     with or without one, so that recording does not change what goes over the link). `lockstep`: grant the
     (simulated) vehicle its time whenever we wait for it (mavlink/lockstep.py); `alive`: whether the vehicle
-    can still answer (a simulator we started has not exited); `name`: the link's in the recording."""
-    conn = connect(url, gcs_sysid)
+    can still answer (a simulator we started has not exited); `name`: the link's in the recording; `compid`:
+    ours on the link; `option`: what errors name the URL by."""
+    conn = connect(url, gcs_sysid, compid, option)
     if signing_key is not None:
         sign_connection(conn, signing_key)
     if lockstep:

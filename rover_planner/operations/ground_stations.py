@@ -139,6 +139,13 @@ class VehicleVoice:
         self.say(mavlink.MAVLink_command_ack_message(command.command, result, 0, 0, command.get_srcSystem(),
                                                      command.get_srcComponent()))
 
+    def reply(self, msg: Any, result: int, text: tuple[int, str]) -> None:
+        """What became of a go-to `msg`: its COMMAND_ACK first, as the vehicle would answer (a
+        SET_POSITION_TARGET_GLOBAL_INT gets none), then (severity, words) of it."""
+        if msg.get_type() != "SET_POSITION_TARGET_GLOBAL_INT":
+            self.ack(msg, result)
+        self.status(text)
+
     def status(self, text: tuple[int, str]) -> None:
         """(severity, words) as STATUSTEXT: a long text in chunks."""
         severity, words = text
@@ -166,6 +173,13 @@ def to_vehicle(conn: Any, msg: Any, signed: bool) -> None:
         mav.srcSystem, mav.srcComponent = ours
     mav.seq = (mav.seq + 1) % 256
     conn.write(data)
+
+
+def for_service(conn: Any, msg: Any) -> bool:
+    """Whether a vehicle's frame on `conn` is a reply to the service itself (its component), not to be
+    forwarded to the stations."""
+    return getattr(msg, "target_component", None) == SERVICE_COMPID and getattr(msg, "target_system", 0) in (
+        0, conn.mav.srcSystem)
 
 
 def is_goto(msg: Any) -> bool:

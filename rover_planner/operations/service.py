@@ -37,6 +37,7 @@ from rover_planner.operations.ground_stations import (
     SERVICE_COMPID,
     GroundStations,
     VehicleVoice,
+    for_service,
     goto_cell,
     is_goto,
     to_vehicle,
@@ -130,10 +131,7 @@ class PlannerService:
                 self.vehicle.ardupilot) is not None:
             # Planning waits for the vehicle to be ready: tell the GCS it is in hand, so it does not resend.
             self.voice.ack(msg, mavlink.MAV_RESULT_IN_PROGRESS)
-        result, text = self.goto(msg)
-        if command:  # the ACK first, as the vehicle would answer, then what was planned
-            self.voice.ack(msg, result)
-        self._status(text)
+        self.voice.reply(msg, *self.goto(msg))
 
     def goto(self, msg: Any) -> tuple[int, tuple[int, str]]:
         """Plan to where go-to `msg` asks, upload, AUTO: the MAV_RESULT for the GCS, and what to tell it."""
@@ -165,8 +163,3 @@ class PlannerService:
         self.vehicle_conn.close()
         self.stations.close()
 
-
-def for_service(conn: Any, msg: Any) -> bool:
-    """Whether a vehicle's frame is a reply to the service itself (its component), not to be forwarded."""
-    return getattr(msg, "target_component", None) == SERVICE_COMPID and getattr(msg, "target_system", 0) in (
-        0, conn.mav.srcSystem)

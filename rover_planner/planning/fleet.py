@@ -223,6 +223,14 @@ class _Fleet:
         # Conflict distance in cells between each two rovers, and the reservation disk of each (against the
         # widest rover).
         self.apart = (np.add.outer(r, r) + gap_m) / resolution + reach
+        ends = np.array([m.goals[-1] if m.goals else m.start for m in members], dtype=float).reshape(-1, 2)
+        for i in range(len(members)):
+            for j in range(i):
+                if math.dist(ends[i], ends[j]) < self.apart[i, j]:  # both stay there for ever: no plan can have it
+                    raise NoRouteError(f"{members[i].name}: its end {ends[i].astype(int).tolist()} is "
+                                       f"{math.dist(ends[i], ends[j]) * resolution:.2f} m from {members[j].name}'s, "
+                                       f"{ends[j].astype(int).tolist()}: two rovers cannot both stay there (they "
+                                       f"need {self.apart[i, j] * resolution:.2f} m)")
         self.disks = [_disk((ri + max(r) + gap_m) / resolution + reach) for ri in r]
         self.pair_disks = [[_disk(d) for d in row] for row in self.apart]
         self.searches = [SafeIntervalSearch(free, moves, m.vehicle, resolution, m.start_heading, max_expansions)

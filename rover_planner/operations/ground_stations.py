@@ -7,9 +7,14 @@ links nor reaches a vehicle. A frame addressed to a system goes only to the GCS 
 seen on (broadcasts, and systems not seen yet, to all), as MAVLink routing has it, so one station's replies
 do not flood the others.
 
-Example (a station's frames reach `route`; one addressed to it goes back only on its link):
-    >>> stations = GroundStations(["udpin:127.0.0.1:0"], route=print, warn=print)
-    >>> stations.close()
+Example (a station's frame reaches `route`):
+    >>> got = []
+    >>> stations = GroundStations(["udpin:127.0.0.1:0"], route=got.append, warn=print)
+    >>> station = connect(f"udpout:127.0.0.1:{stations.links[0].port.getsockname()[1]}", 254)
+    >>> station.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    >>> any(stations.serve() for _ in range(100)), [(m.get_type(), m.get_srcSystem()) for m in got]
+    (True, [('HEARTBEAT', 254)])
+    >>> station.close(); stations.close()
 """
 
 from __future__ import annotations

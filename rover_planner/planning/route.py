@@ -6,6 +6,8 @@ Example:
     >>> m = route_metrics(cells, resolution=0.5, turn_cost_m=2.0, start_heading=None)
     >>> m.length_m, m.turns, m.heading_change_deg, m.cost_m
     (1.5, 1, 90.0, 3.5)
+    >>> [route_metrics(cells, 0.5, 2.0, start_heading=h).turns for h in (90.0, 0.4)]  # (a reported heading)
+    [2, 1]
     >>> turning_point_indices(cells).tolist()
     [0, 1, 3]
 """
@@ -18,6 +20,8 @@ import numpy as np
 
 from rover_planner.planning.moves import angle_between
 from rover_planner.planning.turn_cost import PivotModel
+
+HEADING_NOISE_DEG = 1.0  # a start heading this close to the first move's is not counted as a turn
 
 
 @dataclass(frozen=True)
@@ -54,6 +58,8 @@ def route_metrics(
         bearings = np.concatenate([[start_heading], bearings])
     changes = angle_between(bearings[:-1], bearings[1:]) if len(bearings) > 1 else np.zeros(0)
     turned = changes > 1e-9
+    if start_heading is not None and len(turned):
+        turned[0] = changes[0] > HEADING_NOISE_DEG  # a vehicle's reported heading is never exactly a move's
     change = float(changes.sum())
     if model is None:
         return RouteMetrics(length, int(turned.sum()), change, length + turn_cost_m * change / 90.0)

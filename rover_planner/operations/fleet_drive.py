@@ -205,6 +205,7 @@ class FleetRover(MissionRun):
         self.answer: Callable[[Any, int, tuple[int, str]], None] = lambda msg, result, text: None
         self.goto: tuple[Any, list[tuple[int, int]]] | None = None  # the go-to in hand, and the goals before it
         self.serving = False  # stands by for go-tos until the service stops, rather than until all are done
+        self.gone = False  # it has been sent off once (travel counts from then)
         self._take(fleet.plan.routes[index], fleet.graph)  # until the vehicles have said how they drive (start)
 
     # --- the route and its mission ------------------------------------------------------------
@@ -505,8 +506,9 @@ class FleetRover(MissionRun):
             arm_when_ready(self.conn, self.vehicle, self.arm_timeout_s, show=self._line)
         set_mode(self.conn, self.vehicle, "AUTO")
         self.mode = ROVER_MODES["AUTO"]
-        if self.started_s is None:
-            self.started_s = self.sim_time_s
+        if not self.gone:
+            self.gone = True
+            self.set_off()
 
     def _replan_wanted(self) -> bool:
         return any(self.board.read(j, "replan", self._before(), 0) > self.epoch or
@@ -543,7 +545,7 @@ class FleetRover(MissionRun):
         if not self.done:
             self.plan_and_upload()
             self._start_route(fresh=True)
-            if self.started_s is None or not self.armed:  # (a rover served: its first go-to, or made to make way)
+            if not (self.gone and self.armed):  # (a rover served: its first go-to, or made to make way)
                 self._go()
         if goto is not None:
             self._answer_goto(goto[0], made)

@@ -172,6 +172,7 @@ class MissionRun:
         self.heading_t = 0.0
         self.sim_time_s = 0.0
         self.started_s: float | None = None
+        self.set_off_heading: float | None = mission.start_heading
         self.current = 0
         self.route: MissionRoute | None = None
         self.last_heartbeat = self.clock()
@@ -264,7 +265,13 @@ class MissionRun:
         self._start_route(fresh=True)
         arm_when_ready(self.conn, self.vehicle, self.arm_timeout_s, show=self._line)
         set_mode(self.conn, self.vehicle, "AUTO")
-        self.started_s = self.sim_time_s  # travel counts from here, not from the first position heard (booting)
+        self.set_off()
+
+    def set_off(self) -> None:
+        """Travel counts from now (the first AUTO), not from the first position heard (booting), and its turns
+        from the heading the rover has now."""
+        self.started_s = self.sim_time_s
+        self.set_off_heading = self.heading
 
     def go_to(self, goals: list[tuple[int, int]]) -> None:
         """New goals: once the vehicle is ready, plan from where the rover is, upload, start the route at
@@ -307,8 +314,10 @@ class MissionRun:
         """The summary's travel, wall time and turns, once the last goal is reached (`wall0`: when it began)."""
         self.summary.travel_s = self.sim_time_s - (self.started_s or 0.0)
         self.summary.wall_s = time.monotonic() - wall0
+        # Turns as driven: the first counted from the heading it set off with, as `replay` counts them.
         self.summary.turns = route_metrics(np.array([self.mission.start, *self.summary.waypoints_reached]),
-                                           self.res, 0.0, None).turns if self.summary.waypoints_reached else 0
+                                           self.res, 0.0, self.set_off_heading).turns \
+            if self.summary.waypoints_reached else 0
 
     def follow(self, timeout_s: float, vehicle_s: float | None = None) -> bool:
         """Follow the rover, replanning as it goes, until the last goal (True) or `timeout_s` wall seconds or

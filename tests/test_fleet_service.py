@@ -178,7 +178,23 @@ def test_serve_stops_every_rover_when_it_stops_and_a_wrong_count_of_links_is_one
         results, _ = goto(gcs, 2, (16, 12))
         assert results[-1] == mavlink.MAV_RESULT_ACCEPTED
         wait_for(gcs, "HEARTBEAT", condition=lambda m: m.get_srcSystem() == 2 and m.custom_mode == 10)  # AUTO
+        # A go-to in hand when the service goes still gets its final answer; and a resend is not taken twice.
+        p = enu_to_geo(MISSION.origin, 1.25, 0.625)
+        for _ in range(2):
+            gcs.mav.command_int_send(1, 1, mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0,
+                                     0, float("nan"), round(p.lat * 1e7), round(p.lon * 1e7), 0.0)
+        acks = [wait_for(gcs, "COMMAND_ACK", condition=lambda m: m.get_srcSystem() == 1).result]
+        assert acks == [mavlink.MAV_RESULT_IN_PROGRESS]
         service.terminate()  # the service goes while east drives: every rover HOLDs
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and (acks[-1] == mavlink.MAV_RESULT_IN_PROGRESS or len(acks) < 3):
+            ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
+            if ack is not None and ack.get_srcSystem() == 1:
+                acks.append(ack.result)
+            if service.poll() is not None and ack is None:
+                break
+        assert acks[0] == mavlink.MAV_RESULT_IN_PROGRESS and acks.count(mavlink.MAV_RESULT_IN_PROGRESS) == 1, acks
+        assert len(acks) == 2 and acks[-1] in (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_FAILED), acks
         service.communicate(timeout=30)
         assert service.returncode == 0, service.err
         modes = {}

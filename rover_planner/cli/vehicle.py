@@ -10,7 +10,7 @@ import signal
 import sys
 from dataclasses import replace
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from rover_planner.cli.plan import check_output, prepare_core
 from rover_planner.common.errors import InputError, LogFileError
@@ -234,16 +234,16 @@ def cmd_serve(args: argparse.Namespace) -> int:
         key = _signing_key(args)
         if args.sign_gcs and key is None:
             raise InputError("serve", "--sign-gcs", "", "needs a signing key (--signing-key, ...)")
-        options = dict(known=args.known, sysid=args.gcs_sysid, wait_s=args.wait, log=log, signing_key=key,
-                       sign_gcs=args.sign_gcs, allowed_gcs=args.allow_gcs, ready_timeout_s=args.ready_timeout,
-                       arm_timeout_s=args.arm_timeout)
+        options: dict[str, Any] = dict(known=args.known, sysid=args.gcs_sysid, wait_s=args.wait, log=log,
+                                       signing_key=key, sign_gcs=args.sign_gcs, allowed_gcs=args.allow_gcs,
+                                       ready_timeout_s=args.ready_timeout, arm_timeout_s=args.arm_timeout)
         service: FleetService | PlannerService
         if mission.fleet:
-            service = FleetService(mission, links, args.gcs, **options)  # type: ignore[arg-type]
+            service = FleetService(mission, links, args.gcs, **options)
             who = f"the fleet's {len(links)} vehicles ({', '.join(f'{v.name} {v.sysid}' for v in mission.fleet)})"
             what = "go-tos to each are planned around the others"
         else:
-            service = PlannerService(mission, args.vehicle, args.gcs, **options)  # type: ignore[arg-type]
+            service = PlannerService(mission, args.vehicle, args.gcs, **options)
             who, what = f"vehicle {service.vehicle.sysid} ({args.vehicle})", "go-to commands are planned"
         signal.signal(signal.SIGTERM, lambda *_: service.stop())
         print(f"rover-planner: serving {who} to {', '.join(args.gcs)}; {what}", flush=True)

@@ -185,12 +185,43 @@ class FleetSummary:
         return sum(s.travel_s for s in self.rovers)
 
 
+Asked = tuple[Any, tuple[int, int]]  # a go-to frame and the cell it asks for
+
+
+class GotoQueue:
+    """The go-tos asked of one rover, put by the service's thread and taken by the rover's: a station's
+    resend of one still waiting (the same sender and cell) is not put twice."""
+
+    def __init__(self) -> None:
+        self._items: deque[Asked] = deque()
+        self._lock = threading.Lock()
+
+    def put(self, msg: Any, cell: tuple[int, int]) -> bool:
+        """Whether it was put (not a resend)."""
+        key = (msg.get_srcSystem(), msg.get_srcComponent(), cell)
+        with self._lock:
+            if any((m.get_srcSystem(), m.get_srcComponent(), c) == key for m, c in self._items):
+                return False
+            self._items.append((msg, cell))
+            return True
+
+    def take(self) -> Asked | None:
+        with self._lock:
+            return self._items.popleft() if self._items else None
+
+    def drain(self) -> list[Asked]:
+        with self._lock:
+            items, self._items = list(self._items), deque()
+            return items
+
+
 class FleetRover(MissionRun):
     """One rover of a fleet: a MissionRun whose route is its part of the fleet plan, uploaded as far as the
     action dependency graph lets it go, and whose replans are the fleet's (module docstring)."""
 
     def __init__(self, index: int, fleet: Fleet, conn: Any, vehicle: Any, mission: Mission,
-                 settings: PlannerSettings, **options: Any) -> None:
+                 settings: PlannerSettings, asked: GotoQueue | None = None,
+                 answer: Callable[[Any, int, tuple[int, str]], None] | None = None, **options: Any) -> None:
         super().__init__(conn, vehicle, mission, settings, fleet.known.copy(), **options)
         self.index, self.fleet, self.board = index, fleet, fleet.board
         self.name = fleet.board.names[index]
@@ -200,9 +231,9 @@ class FleetRover(MissionRun):
         self._wait_mark: float | None = None  # when it last stood waiting at the end of its mission
         self.spells: dict[int, list[float]] = {}  # other rover -> [start s, least gap m] while too close
         self.replan_asked = False
-        # Served (fleet_service.py): go-tos to take, (frame, cell) as they came, and how each is answered.
-        self.asked: deque[tuple[Any, tuple[int, int]]] = deque()
-        self.answer: Callable[[Any, int, tuple[int, str]], None] = lambda msg, result, text: None
+        # Served (fleet_service.py): the go-tos to take, and how each is answered (MAV_RESULT, STATUSTEXT).
+        self.asked = asked or GotoQueue()
+        self.answer = answer or (lambda msg, result, text: None)
         self.goto: tuple[Any, list[tuple[int, int]]] | None = None  # the go-to in hand, and the goals before it
         self.serving = False  # stands by for go-tos until the service stops, rather than until all are done
         self.gone = False  # it has been sent off once (travel counts from then)
@@ -542,11 +573,19 @@ class FleetRover(MissionRun):
                 self.board.finished.discard(self.index)
             self.log.event("make_way", "info", "done, but in the way: it makes way and comes back")
         self._take(route, made.graph)
-        if not self.done:
-            self.plan_and_upload()
-            self._start_route(fresh=True)
-            if not (self.gone and self.armed):  # (a rover served: its first go-to, or made to make way)
-                self._go()
+        try:
+            if not self.done:
+                self.plan_and_upload()
+                self._start_route(fresh=True)
+                # Armed to set off the first time (a rover served: its first go-to, or made to make way), and for
+                # its own go-to; a rover disarmed since (by its operator, a failsafe) is not armed for others.
+                if not self.gone or (goto is not None and not self.armed):
+                    self._go()
+        except RoverPlannerError as err:
+            if goto is None:
+                raise
+            self._goto_failed(goto, err)
+            return
         if goto is not None:
             self._answer_goto(goto[0], made)
 
@@ -599,13 +638,17 @@ class FleetRover(MissionRun):
     def _take_goto(self) -> None:
         """The next go-to asked of this rover: refused at once when the rover alone has no route there on what
         it knows; else its goal, and the fleet stops and is planned again for it (answered in `_answer_goto`)."""
-        if not self.asked:
+        asked = self.asked.take()
+        if asked is None:
             return
-        msg, cell = self.asked.popleft()
-        warn = mavlink.MAV_SEVERITY_WARNING
+        msg, cell = asked
+        warn, info = mavlink.MAV_SEVERITY_WARNING, mavlink.MAV_SEVERITY_INFO
         here = self._here()
         if cell == here and self.done:
-            self.answer(msg, mavlink.MAV_RESULT_ACCEPTED, (mavlink.MAV_SEVERITY_INFO, "route: there already"))
+            self.answer(msg, mavlink.MAV_RESULT_ACCEPTED, (info, "route: there already"))
+            return
+        if self.goals == [cell]:  # a station's resend of the go-to it drives
+            self.answer(msg, mavlink.MAV_RESULT_ACCEPTED, (info, "route: on its way there"))
             return
         try:
             plan_route(GridMap(self.known, self.res), here, [cell], self.heading, self.settings,
@@ -620,6 +663,20 @@ class FleetRover(MissionRun):
         self.replan_asked = True
         self.board.post(self.index, "replan", self.clock(), self.epoch + 1)
         self._notice("goto", f"go-to {list(cell)}: every rover stops and the fleet is planned again", "info")
+
+    def _goto_failed(self, goto: tuple[Any, list[tuple[int, int]]], err: RoverPlannerError) -> None:
+        """The go-to in hand could not be carried out (the vehicle would not arm, a transfer failed): it is
+        answered so, the rover HOLDs with the goals it had, and the fleet is planned again without it."""
+        self.hold()
+        self.goals = goto[1]
+        self.answer(goto[0], mavlink.MAV_RESULT_FAILED, (mavlink.MAV_SEVERITY_WARNING, f"go-to failed: {err}"))
+        self.replan_asked = True
+        self.board.post(self.index, "replan", self.clock(), self.epoch + 1)
+
+    def pending(self) -> list[Any]:
+        """The go-to frames asked of it and not answered (the one in hand first): taken from it."""
+        held, self.goto = self.goto, None
+        return ([] if held is None else [held[0]]) + [m for m, _ in self.asked.drain()]
 
     def _answer_goto(self, msg: Any, made: Replanned) -> None:
         """What became of the go-to in hand once the fleet has its new plan (and this rover its mission)."""
@@ -643,7 +700,8 @@ class FleetRover(MissionRun):
         while True:
             if self.done:
                 self._await(self._standing_by, math.inf)
-            self.follow(self.timeout_s)
+            if not self.follow(self.timeout_s):
+                self._line(f"its goal {list(self.goals[0])} not reached in {self.timeout_s:g} s: it drives on")
 
     # --- the whole drive -----------------------------------------------------------------------
 

@@ -3,27 +3,33 @@ own link, planning the go-tos addressed to any rover around the others.
 
 Every frame is routed unchanged: what a rover says goes to the stations (to the one it is addressed to,
 or to all: ground_stations.py), what a station says goes to the rover it is addressed to (target_system;
-broadcasts and systems not in the fleet, to every rover), except a go-to (MAV_CMD_DO_REPOSITION or
-SET_POSITION_TARGET_GLOBAL_INT) addressed to a rover of the fleet. A go-to is answered COMMAND_ACK
-IN_PROGRESS at once, in that rover's name; then the rover takes it (fleet_drive.py's FleetRover, in its
-own thread, as `run` drives a fleet): refused (FAILED) when the rover alone has no route there on what it
-knows; else every rover stops (HOLD, acknowledged) and the fleet is planned again from where all stand,
-the others keeping their goals and the one asked given its new one (a rover standing in the way may be
-moved, armed if it must be, and brought back); the fleet drives the new plan in the order of its action
-dependency graph. The go-to is then answered ACCEPTED with a STATUSTEXT of the route ("route: 6
-waypoints, 2 turns, 14.5 m, 12.1 s with the fleet (1.3 s waiting for others)"), or FAILED when the fleet
-has no plan with that goal (the fleet planned again with the goals it had). A go-to with target_system 0
-is DENIED: a fleet's go-to names its rover. Lidar finds replan the fleet as in `run`.
+broadcasts and systems not in the fleet, to every rover whose link is up), except a go-to
+(MAV_CMD_DO_REPOSITION or SET_POSITION_TARGET_GLOBAL_INT) addressed to a rover of the fleet. A go-to is
+answered COMMAND_ACK IN_PROGRESS at once, in that rover's name (TEMPORARILY_REJECTED while its link is not
+up; a resend of one waiting, from the same station to the same cell, is not taken twice); then the rover
+takes it (fleet_drive.py's FleetRover, in its own thread, as `run` drives a fleet): FAILED at once when the
+rover alone has no route there on what it knows; else every rover stops (HOLD, acknowledged) and the fleet
+is planned again from where all stand, the others keeping their goals and the one asked given its new one
+(a rover standing in the way may be moved, armed if it has not driven yet, and brought back); the fleet
+drives the new plan in the order of its action dependency graph. The go-to is then answered ACCEPTED with
+a STATUSTEXT of the route ("route: 6 waypoints, 2 turns, 14.5 m, 12.1 s with the fleet (1.3 s waiting for
+others)"), or FAILED when the fleet has no plan with that goal (the fleet planned with the goals it had)
+or the rover could not set off (it would not arm: its own words). A go-to with target_system 0 is
+DENIED: a fleet's go-to names its rover. Lidar finds replan the fleet as in `run`.
 
 Each vehicle link is written only by its rover's thread: the stations' frames for a rover wait in its
-outbox (bounded), sent from its link's hooks. When the service stops, every rover HOLDs (acknowledged):
-the fleet's order is the service's, and without it no rover may drive on.
+outbox (bounded; said once when it overflows), sent from its link's hooks. When the service stops, every
+rover HOLDs (acknowledged): the fleet's order is the service's, and without it no rover may drive on; every
+go-to not yet answered is answered FAILED. A rover's error (its link silent for the link timeout, a
+vehicle that will not take its mission) stops the service the same way: the fleet's plan counts on every
+rover.
 """
 
 from __future__ import annotations
 
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
@@ -33,12 +39,11 @@ from rover_planner.common.errors import LinkError
 from rover_planner.mavlink.vehicle_commands import Vehicle
 from rover_planner.mission.schema import Mission
 from rover_planner.operations.drive import vehicle_link
-from rover_planner.operations.fleet_drive import Fleet, FleetCrew, FleetRover
+from rover_planner.operations.fleet_drive import Fleet, FleetCrew, FleetRover, GotoQueue
 from rover_planner.operations.ground_stations import (
     SERVICE_COMPID,
     GroundStations,
     VehicleVoice,
-    for_service,
     goto_cell,
     is_goto,
     to_vehicle,
@@ -69,16 +74,17 @@ class FleetService:
         self.signed = signing_key is not None
         log = log or RunLog(None, mission)
         self.log = log
-        self.stations = GroundStations(gcs_urls, self._from_gcs, self._warn, sysid, log.recorder,
-                                       signing_key if sign_gcs else None, allowed_gcs)
         gcs_key = signing_key if sign_gcs else None
+        self.stations = GroundStations(gcs_urls, self._from_gcs, self._warn, sysid, log.recorder, gcs_key,
+                                       allowed_gcs)
         self.voice = VehicleVoice(self.stations, sysid, SERVICE_COMPID, gcs_key)  # the service's own
         # Each rover's: its compid is its autopilot's until the vehicle says otherwise.
         self.voices = [VehicleVoice(self.stations, v.sysid, mavlink.MAV_COMP_ID_AUTOPILOT1, gcs_key)
                        for v in mission.fleet]
         self.by_sysid = {v.sysid: i for i, v in enumerate(mission.fleet)}
         self.outboxes: list[deque[Any]] = [deque(maxlen=OUTBOX) for _ in mission.fleet]
-        self.asked: list[deque[tuple[Any, tuple[int, int]]]] = [deque() for _ in mission.fleet]
+        self.overflowed: set[int] = set()  # rovers whose outbox was once full (said once)
+        self.asked = [GotoQueue() for _ in mission.fleet]
         self.fleet = Fleet(self.mission, known_grid(mission, known), mission.planner, stepped=False)
         if log.recorder is not None:
             log.recorder.metadata("fleet", {v.name: f"vehicle{v.sysid}" for v in mission.fleet})
@@ -92,18 +98,16 @@ class FleetService:
                 raise LinkError(f"--vehicle {vehicle_urls[i]}: vehicle {vehicle.sysid} answers, but {v.name} is "
                                 f"sysid {v.sysid} (vehicles[{i}].sysid)")
             self.voices[i].mav.srcComponent = vehicle.compid
-            conn.message_hooks.append(lambda c, msg: self._to_gcs(i, c, msg))
+            conn.message_hooks.append(self.stations.forward)
+            conn.message_hooks.append(lambda c, msg: self._flush(i, c))
             conn.idle_hooks.append(lambda c: self._flush(i, c))
             return conn, vehicle
 
         def make(i: int, conn: Any, vehicle: Vehicle) -> FleetRover:
-            rover = FleetRover(i, self.fleet, conn, vehicle, self.mission.rover(i), mission.planner,
-                               show=self._teller(i), log=RunLog(log.recorder, self.mission.rover(i),
-                                                                mission.fleet[i].name),
-                               ready_timeout_s=ready_timeout_s, arm_timeout_s=arm_timeout_s)
-            rover.asked = self.asked[i]
-            rover.answer = self.voices[i].reply
-            return rover
+            return FleetRover(i, self.fleet, conn, vehicle, self.mission.rover(i), mission.planner, self.asked[i],
+                              self.voices[i].reply, show=self._teller(i),
+                              log=RunLog(log.recorder, self.mission.rover(i), mission.fleet[i].name),
+                              ready_timeout_s=ready_timeout_s, arm_timeout_s=arm_timeout_s)
 
         self.crew = FleetCrew(self.fleet, link, make, FleetRover.serve, lambda: True)
         self.crew.start()
@@ -122,18 +126,27 @@ class FleetService:
             self.voice.reply(msg, mavlink.MAV_RESULT_DENIED, (mavlink.MAV_SEVERITY_WARNING,
                              f"a fleet go-to names its rover: {', '.join(map(str, self.sysids))}"))
             return
+        warn = mavlink.MAV_SEVERITY_WARNING
         if is_goto(msg) and i is not None:
             cell = goto_cell(self.mission, msg)
             if isinstance(cell, str):
-                self.voices[i].reply(msg, mavlink.MAV_RESULT_DENIED, (mavlink.MAV_SEVERITY_WARNING, cell))
-                return
-            if msg.get_type() != "SET_POSITION_TARGET_GLOBAL_INT":  # in hand: the fleet stops first
-                self.voices[i].ack(msg, mavlink.MAV_RESULT_IN_PROGRESS)
-            if all(c != cell for _, c in self.asked[i]):  # (a station's resend is the same go-to)
-                self.asked[i].append((msg, cell))
+                self.voices[i].reply(msg, mavlink.MAV_RESULT_DENIED, (warn, cell))
+            elif self.crew.rovers[i] is None:
+                self.voices[i].reply(msg, mavlink.MAV_RESULT_TEMPORARILY_REJECTED,
+                                     (warn, f"{self.mission.fleet[i].name} is not connected yet"))
+            elif self.asked[i].put(msg, cell) and msg.get_type() != "SET_POSITION_TARGET_GLOBAL_INT":
+                self.voices[i].ack(msg, mavlink.MAV_RESULT_IN_PROGRESS)  # in hand: the fleet stops first
             return
+        # Only to rovers whose link is up: what a station said before it could see a rover is not for it now.
         for j in [i] if i is not None else range(len(self.outboxes)):
-            self.outboxes[j].append(msg)
+            if self.crew.rovers[j] is None:
+                continue
+            box = self.outboxes[j]
+            if len(box) == box.maxlen and j not in self.overflowed:
+                self.overflowed.add(j)
+                self.voices[j].status((warn, f"{self.mission.fleet[j].name}: frames from stations dropped, its "
+                                             "link behind"))
+            box.append(msg)
 
     def _warn(self, text: str, msg: Any) -> None:
         """A station refused or flooding: said in the name of the rover it addressed (the service's own else)."""
@@ -153,6 +166,11 @@ class FleetService:
         finally:
             board.fail(STOPPED)
             self.crew.join(15.0)
+            # Every go-to asked gets its final answer (the command protocol's): those not done, FAILED.
+            why = f"go-to not done: {board.failed if board.failed_by is not None else STOPPED}"
+            for rover, voice in zip(self.crew.rovers, self.voices, strict=True):
+                for msg in [] if rover is None else rover.pending():
+                    voice.reply(msg, mavlink.MAV_RESULT_FAILED, (mavlink.MAV_SEVERITY_WARNING, why))
 
     def error(self) -> BaseException | None:
         """The error that stopped the fleet, when a rover had one (not the service stopped)."""
@@ -160,18 +178,12 @@ class FleetService:
 
     # --- each rover's side (its thread) -------------------------------------------------------------
 
-    def _to_gcs(self, i: int, conn: Any, msg: Any) -> None:
-        """Message hook on rover i's link: forward every frame but replies to us; send what waits for it."""
-        if msg.get_type() != "BAD_DATA" and not for_service(conn, msg):
-            self.stations.forward(msg)
-        self._flush(i, conn)
-
     def _flush(self, i: int, conn: Any) -> None:
         box = self.outboxes[i]
         while box:
             to_vehicle(conn, box.popleft(), self.signed)
 
-    def _teller(self, i: int) -> Any:
+    def _teller(self, i: int) -> Callable[[str], None]:
         """What rover i would show on a terminal goes to the stations in its name (its progress line does not)."""
         def tell(text: str) -> None:
             if text.endswith("\n"):

@@ -5,7 +5,9 @@ Each GCS link gets at most BATCH messages per read, and at most PEER_RATE a seco
 is dropped, not forwarded, and reported once), so a flood from one station neither starves the vehicle
 links nor reaches a vehicle. A frame addressed to a system goes only to the GCS link that system was last
 seen on (broadcasts, and systems not seen yet, to all), as MAVLink routing has it, so one station's replies
-do not flood the others.
+do not flood the others. The links may be written from several threads (a fleet's rovers) while one
+reads them: every read and write holds one lock (pymavlink's UDP links keep the set of peers they
+write to, which a read may change).
 
 Example (a station's frame reaches `route`):
     >>> got = []
@@ -68,17 +70,19 @@ class GroundStations:
         self.limit = RateLimit()  # per GCS link
         self.seen_on: dict[int, int] = {}  # system -> the GCS link it was last seen on
         self._serving = False  # reading the links (never re-entered from a hook)
+        self._lock = threading.RLock()
 
-    def forward(self, msg: Any) -> None:
-        """A vehicle's frame to the stations: to the one it is addressed to, or to all."""
-        data = msg.get_msgbuf()
-        link = self.seen_on.get(getattr(msg, "target_system", 0) or -1)
-        for g in self.links if link is None else [self.links[link]]:
-            g.write(data)
+    def forward(self, conn: Any, msg: Any) -> None:
+        """Message hook on a vehicle's link `conn`: its frame to the stations, but replies to the service."""
+        if msg.get_type() != "BAD_DATA" and not for_service(conn, msg):
+            self.send(msg.get_msgbuf(), getattr(msg, "target_system", 0))
 
-    def send(self, data: bytes) -> None:
-        for g in self.links:
-            g.write(data)
+    def send(self, data: bytes, target_system: int = 0) -> None:
+        """To the station link `target_system` was last seen on, or to all (0, or a system not seen)."""
+        with self._lock:
+            link = self.seen_on.get(target_system or -1)
+            for g in self.links if link is None else [self.links[link]]:
+                g.write(data)
 
     def serve(self) -> bool:
         """Read each link (BATCH messages at most) and route what came; whether anything did."""
@@ -89,7 +93,8 @@ class GroundStations:
         try:
             for i, g in enumerate(self.links):
                 for _ in range(BATCH):
-                    msg = g.recv_msg()
+                    with self._lock:
+                        msg = g.recv_msg()
                     if msg is None:
                         break
                     busy = True
@@ -130,18 +135,22 @@ class VehicleVoice:
         if signing_key is not None:
             sig = self.mav.signing
             sig.secret_key, sig.sign_outgoing, sig.timestamp = signing_key, True, signing_timestamp()
-        self._text_id = 0  # STATUSTEXT id of the last text sent in chunks
+        self._texts = 0  # texts sent in chunks (each one's id)
         self._lock = threading.Lock()
 
     def say(self, msg: Any) -> None:
+        """Send `msg` in the vehicle's name: to the station it is addressed to, or to all. Packed and sent
+        under one lock, so frames leave in the order of their sequence numbers and signing timestamps."""
         with self._lock:
             data = msg.pack(self.mav)
             self.mav.seq = (self.mav.seq + 1) % 256
-        self.stations.send(data)
+            self.stations.send(data, getattr(msg, "target_system", 0))
 
     def ack(self, command: Any, result: int) -> None:
-        """Answer `command` (a COMMAND_LONG or COMMAND_INT) with `result`, as the vehicle would."""
-        self.say(mavlink.MAVLink_command_ack_message(command.command, result, 0, 0, command.get_srcSystem(),
+        """Answer `command` (a COMMAND_LONG or COMMAND_INT) with `result`, as the vehicle would (IN_PROGRESS
+        with progress 255: not known)."""
+        progress = 255 if result == mavlink.MAV_RESULT_IN_PROGRESS else 0
+        self.say(mavlink.MAVLink_command_ack_message(command.command, result, progress, 0, command.get_srcSystem(),
                                                      command.get_srcComponent()))
 
     def reply(self, msg: Any, result: int, text: tuple[int, str]) -> None:
@@ -155,9 +164,11 @@ class VehicleVoice:
         """(severity, words) as STATUSTEXT: a long text in chunks."""
         severity, words = text
         chunks = statustext_chunks(words)
-        with self._lock:
-            self._text_id = self._text_id % 65535 + 1 if len(chunks) > 1 else 0
-            text_id = self._text_id
+        text_id = 0
+        if len(chunks) > 1:
+            with self._lock:
+                self._texts = self._texts % 65535 + 1
+                text_id = self._texts
         for seq, chunk in enumerate(chunks):
             self.say(mavlink.MAVLink_statustext_message(severity, chunk, text_id, seq))
 

@@ -37,7 +37,6 @@ from rover_planner.operations.ground_stations import (
     SERVICE_COMPID,
     GroundStations,
     VehicleVoice,
-    for_service,
     goto_cell,
     is_goto,
     to_vehicle,
@@ -66,7 +65,7 @@ class PlannerService:
             allowed_gcs)
         if log.recorder is not None:
             log.recorder.attach(self.vehicle_conn, "vehicle", vehicle_url, remote="vehicle")
-        self.vehicle_conn.message_hooks.append(self._to_gcs)
+        self.vehicle_conn.message_hooks.append(self.stations.forward)
         self.gotos: list[Any] = []  # go-to requests, handled by the loop one at a time
         self._waiting = True  # the loop is not reading the GCS links itself: the hooks do (set up, uploads)
         self._served = 0.0  # when the GCS links were last read from a hook
@@ -85,11 +84,6 @@ class PlannerService:
         self.vehicle_conn.idle_hooks.append(lambda conn: self._serve_gcs_meanwhile())
         self.follower.prepare()
         self.stopped = False
-
-    def _to_gcs(self, conn: Any, msg: Any) -> None:
-        """Message hook on the vehicle link: forward every frame, except replies meant for us."""
-        if msg.get_type() != "BAD_DATA" and not for_service(conn, msg):
-            self.stations.forward(msg)
 
     def stop(self) -> None:
         self.stopped = True

@@ -133,6 +133,11 @@ def test_go_tos_to_each_rover_are_planned_around_the_other_and_they_pass_in_the_
         ack = wait_for(gcs, "COMMAND_ACK", condition=lambda m: m.command == mavlink.MAV_CMD_DO_REPOSITION)
         assert ack.result == mavlink.MAV_RESULT_DENIED and ack.get_srcSystem() == 255
         assert statustext(gcs, 255, ("a fleet go-to",)) == "a fleet go-to names its rover: 1, 2"
+        gcs.mav.command_int_send(3, 1, mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0,
+                                 0, float("nan"), 0, 0, 0.0)  # no rover 3 here: nobody else would answer
+        ack = wait_for(gcs, "COMMAND_ACK", condition=lambda m: m.command == mavlink.MAV_CMD_DO_REPOSITION)
+        assert ack.result == mavlink.MAV_RESULT_DENIED and ack.get_srcSystem() == 255
+        assert statustext(gcs, 255, ("no rover",)) == "no rover 3 in the fleet: 1, 2"
         assert goto(gcs, 2, (200, 2))[0] == [mavlink.MAV_RESULT_DENIED]
         results, text = goto(gcs, 1, (8, 8))  # the wall beside the bay
         assert results == [mavlink.MAV_RESULT_IN_PROGRESS, mavlink.MAV_RESULT_FAILED] and text.startswith("no route")
@@ -154,10 +159,11 @@ def test_go_tos_to_each_rover_are_planned_around_the_other_and_they_pass_in_the_
         assert len(off) == 2 and max(off.values()) <= 0.3, off
 
         # west to beside where east now stands: the rover alone has a route, the fleet has none (both would
-        # stay there): FAILED, and neither moves.
+        # stay there): FAILED at once, and neither moves.
         results, text = goto(gcs, 1, (2, 2))
         assert results == [mavlink.MAV_RESULT_IN_PROGRESS, mavlink.MAV_RESULT_FAILED]
-        assert text.startswith("no route for the fleet") and "cannot both stay there" in text
+        assert text == ("no route for the fleet: east stays at [1, 2], 0.25 m from [2, 2]: two rovers cannot both "
+                        "stay there (they need 1.25 m)")
         time.sleep(1.0)
         off = arrive(gcs, {1: (31, 2), 2: (1, 2)}, timeout=5)
         assert max(off.values()) <= 0.3, off

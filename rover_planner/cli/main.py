@@ -120,8 +120,9 @@ def build_parser() -> argparse.ArgumentParser:
                            "their go-tos")
     serve.add_argument("--mission", required=True, help="mission YAML: the map to plan on, the vehicle's settings "
                        "(a fleet mission: its rovers, each go-to planned around the others)")
-    serve.add_argument("--vehicle", required=True, help="the vehicle's connection (pymavlink string); for a fleet "
-                       "mission one per rover, comma-separated, in the mission's order")
+    serve.add_argument("--vehicle", required=True, action="append",
+                       help="the vehicle's connection (pymavlink string); for a fleet mission one per rover, in the "
+                       "mission's order (comma-separated, or --vehicle again)")
     serve.add_argument("--gcs", action="append", required=True,
                        help="a ground station's connection, e.g. udpout:127.0.0.1:14550 for QGroundControl; repeat")
     serve.add_argument("--known", choices=("map", "none", "world"), default="map", help="what the planner knows")

@@ -222,10 +222,12 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from rover_planner.telemetry.run_log import RunLog
 
     mission = load_mission(args.mission)
-    links = args.vehicle.split(",")
-    if len(links) != max(len(mission.fleet), 1):
-        raise InputError(args.mission, "vehicles", f"{len(mission.fleet) or 1} rover(s)",
-                         f"--vehicle names {len(links)} connection(s): give one per rover, comma-separated")
+    links = [url.strip() for given in args.vehicle for url in given.split(",") if url.strip()]
+    if not mission.fleet and len(links) != 1:
+        raise InputError("serve", "--vehicle", ",".join(links), "a mission of one rover is served over one link")
+    if mission.fleet and len(links) != len(mission.fleet):
+        raise InputError(args.mission, "vehicles", f"{len(mission.fleet)} rovers",
+                         f"--vehicle names {len(links)} connection(s): give one per rover, in the mission's order")
     prepare_core()
     rec = _open_recorder(args, "serve")
     log = RunLog(rec, mission)
@@ -243,8 +245,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
             who = f"the fleet's {len(links)} vehicles ({', '.join(f'{v.name} {v.sysid}' for v in mission.fleet)})"
             what = "go-tos to each are planned around the others"
         else:
-            service = PlannerService(mission, args.vehicle, args.gcs, **options)
-            who, what = f"vehicle {service.vehicle.sysid} ({args.vehicle})", "go-to commands are planned"
+            service = PlannerService(mission, links[0], args.gcs, **options)
+            who, what = f"vehicle {service.vehicle.sysid} ({links[0]})", "go-to commands are planned"
         signal.signal(signal.SIGTERM, lambda *_: service.stop())
         print(f"rover-planner: serving {who} to {', '.join(args.gcs)}; {what}", flush=True)
         try:

@@ -65,8 +65,9 @@ from rover_planner.operations.mission_runner import (
 )
 from rover_planner.operations.sitl_process import SitlProcess
 from rover_planner.planning.action_graph import ActionGraph, action_graph
-from rover_planner.planning.fleet import FleetMember, FleetPlan, TimedRoute, plan_fleet
+from rover_planner.planning.fleet import FleetMember, FleetPlan, TimedRoute, conflict_cells, plan_fleet
 from rover_planner.planning.grid import GridMap, inflate
+from rover_planner.planning.moves import neighbourhood
 from rover_planner.planning.planner import plan_route
 from rover_planner.planning.route import route_metrics, turning_point_indices
 from rover_planner.planning.settings import PlannerSettings, VehicleSettings
@@ -189,29 +190,41 @@ Asked = tuple[Any, tuple[int, int]]  # a go-to frame and the cell it asks for
 
 
 class GotoQueue:
-    """The go-tos asked of one rover, put by the service's thread and taken by the rover's: a station's
-    resend of one still waiting (the same sender and cell) is not put twice."""
+    """The go-tos asked of one rover, put by the service's thread and taken by the rover's, one in hand at a
+    time until it is answered: a station's resend of one waiting or in hand (the same sender and cell) is
+    not put twice."""
 
     def __init__(self) -> None:
         self._items: deque[Asked] = deque()
+        self._held: Asked | None = None
         self._lock = threading.Lock()
 
     def put(self, msg: Any, cell: tuple[int, int]) -> bool:
         """Whether it was put (not a resend)."""
         key = (msg.get_srcSystem(), msg.get_srcComponent(), cell)
         with self._lock:
-            if any((m.get_srcSystem(), m.get_srcComponent(), c) == key for m, c in self._items):
+            if any((m.get_srcSystem(), m.get_srcComponent(), c) == key
+                   for m, c in [*self._items, *([self._held] if self._held else [])]):
                 return False
             self._items.append((msg, cell))
             return True
 
     def take(self) -> Asked | None:
+        """The next go-to, now in hand."""
         with self._lock:
-            return self._items.popleft() if self._items else None
+            self._held = self._items.popleft() if self._items else None
+            return self._held
 
-    def drain(self) -> list[Asked]:
+    def answered(self) -> None:
+        """The one in hand is answered."""
         with self._lock:
-            items, self._items = list(self._items), deque()
+            self._held = None
+
+    def drain(self) -> list[Any]:
+        """Every go-to frame not answered (the one in hand first), taken."""
+        with self._lock:
+            items = [m for m, _ in [*([self._held] if self._held else []), *self._items]]
+            self._items, self._held = deque(), None
             return items
 
 
@@ -233,7 +246,7 @@ class FleetRover(MissionRun):
         self.replan_asked = False
         # Served (fleet_service.py): the go-tos to take, and how each is answered (MAV_RESULT, STATUSTEXT).
         self.asked = asked or GotoQueue()
-        self.answer = answer or (lambda msg, result, text: None)
+        self._answer = answer or (lambda msg, result, text: None)
         self.goto: tuple[Any, list[tuple[int, int]]] | None = None  # the go-to in hand, and the goals before it
         self.serving = False  # stands by for go-tos until the service stops, rather than until all are done
         self.gone = False  # it has been sent off once (travel counts from then)
@@ -479,7 +492,9 @@ class FleetRover(MissionRun):
         for j in range(len(self.board.names)):
             if j == self.index or not len(points):
                 continue
-            said = self.board.read(j, "pos", self._before(), self.fleet.starts[j])
+            said = self.board.read(j, "pos", self._before())
+            if said is None:  # (where it is, not where the mission starts it: a fleet served may stand anywhere)
+                return np.ones(len(points), dtype=bool)  # what it sees may be that rover: nothing taken yet
             x, y = _carried(said, self._shared(t))
             out |= np.hypot(points[:, 0] - x, points[:, 1] - y) < self.fleet.radii[j] + SEEN_MARGIN_M
         return out
@@ -605,7 +620,7 @@ class FleetRover(MissionRun):
                 return None
             made = self.fleet.replan(epoch, stops)
             self.board.post(0, "plan", self.clock(), (epoch, made))
-            if epoch > 0:
+            if epoch > 0 and not self.serving:  # (served, each go-to is answered with its own route)
                 plan = made.plan
                 self._line(f"fleet planned again ({plan.method}, {plan.planning_s * 1000:.0f} ms): sum "
                            f"{plan.sum_s:.1f} s, makespan {plan.makespan_s:.1f} s")
@@ -656,6 +671,10 @@ class FleetRover(MissionRun):
         except PlanningError as err:
             self.answer(msg, mavlink.MAV_RESULT_FAILED, (warn, f"no route: {err}"))
             return
+        clash = self.fleet.end_conflict(self.index, cell)
+        if clash is not None:  # said at once: no plan of the fleet can have it, so none is made
+            self.answer(msg, mavlink.MAV_RESULT_FAILED, (warn, f"no route for the fleet: {clash}"))
+            return
         self.goto = (msg, list(self.goals))
         self.goals = [cell]
         with self.board.lock:
@@ -673,10 +692,10 @@ class FleetRover(MissionRun):
         self.replan_asked = True
         self.board.post(self.index, "replan", self.clock(), self.epoch + 1)
 
-    def pending(self) -> list[Any]:
-        """The go-to frames asked of it and not answered (the one in hand first): taken from it."""
-        held, self.goto = self.goto, None
-        return ([] if held is None else [held[0]]) + [m for m, _ in self.asked.drain()]
+    def answer(self, msg: Any, result: int, text: tuple[int, str]) -> None:
+        """The go-to in hand answered: `result` (MAV_RESULT) and what to say of it."""
+        self._answer(msg, result, text)
+        self.asked.answered()
 
     def _answer_goto(self, msg: Any, made: Replanned) -> None:
         """What became of the go-to in hand once the fleet has its new plan (and this rover its mission)."""
@@ -728,8 +747,11 @@ class FleetRover(MissionRun):
         way for others."""
         if not self._replan_wanted():
             self._take_goto()
-        if self._replan_wanted():
-            self._fleet_replan()
+        if self._replan_wanted() and not self.link_lost:
+            try:
+                self._fleet_replan()
+            except LinkError:
+                self.transfer_cut()  # asked again once the link is back
         if not self.done:
             return "again"
         return "all done" if not self.serving and len(self.board.finished) == len(self.board.names) else None
@@ -750,11 +772,9 @@ class Fleet:
         self.known = known
         self.known_now = known.copy()
         self.radii = [v.vehicle.radius_m for v in mission.fleet]
-        res = mission.grid.resolution
-        # Where each rover is before it has said so: at its start, still.
-        self.starts = [((v.start[0] + 0.5) * res, (v.start[1] + 0.5) * res, 0.0, 0.0, 0.0) for v in mission.fleet]
         self.board = FleetBoard([v.name for v in mission.fleet], stepped)
         self.planning_ms = 0.0
+        self.plan_budget_s = math.inf  # seconds a fleet plan may search (a service's: bounded, the fleet waits)
         self.violations = 0
         self.replans = 0
         self.min_gap: float | None = None
@@ -765,7 +785,7 @@ class Fleet:
 
     def _plan(self, members: list[FleetMember]) -> FleetPlan:
         plan = plan_fleet(self.known_now, self.mission.grid.resolution, members,
-                          connectivity=self.settings.connectivity, gap_m=GAP_M)
+                          connectivity=self.settings.connectivity, gap_m=GAP_M, max_s=self.plan_budget_s)
         self.planning_ms += plan.planning_s * 1000.0
         self.graph = action_graph(plan, GAP_M)
         return plan
@@ -794,6 +814,18 @@ class Fleet:
                  for m, v in zip(members, self.mission.fleet, strict=True)):
             self.plan = self.first = self._plan(members)
         return Replanned(self.plan, self.graph, self.known_now.copy(), refused, why)
+
+    def end_conflict(self, rover: int, cell: tuple[int, int]) -> str | None:
+        """Why `rover` cannot end at `cell` with the others where the fleet's plan leaves them, or None."""
+        res = self.mission.grid.resolution
+        moves = neighbourhood(self.settings.connectivity)
+        for j, route in enumerate(self.plan.routes):
+            end = route.cells[-1]
+            need = conflict_cells(self.radii[rover] + self.radii[j], GAP_M, res, moves)
+            if j != rover and math.dist(cell, end) < need:
+                return (f"{self.board.names[j]} stays at {end.tolist()}, {math.dist(cell, end) * res:.2f} m from "
+                        f"{list(cell)}: two rovers cannot both stay there (they need {need * res:.2f} m)")
+        return None
 
     def count_violation(self) -> None:
         with self._gap_lock:

@@ -35,7 +35,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from rover_planner.common.errors import LinkError
+from rover_planner.common.errors import LinkError, LinkLostError
 from rover_planner.mavlink.vehicle_commands import Vehicle
 from rover_planner.mission.schema import Mission
 from rover_planner.operations.drive import vehicle_link
@@ -52,6 +52,7 @@ from rover_planner.operations.mission_runner import known_grid
 from rover_planner.telemetry.run_log import RunLog
 
 OUTBOX = 10_000  # a rover's frames from the stations waiting for its thread (the oldest dropped beyond)
+PLAN_BUDGET_S = 5.0  # seconds a fleet plan for a go-to may search (every rover HOLDs meanwhile)
 STOPPED = "the service stopped"
 
 
@@ -86,13 +87,17 @@ class FleetService:
         self.overflowed: set[int] = set()  # rovers whose outbox was once full (said once)
         self.asked = [GotoQueue() for _ in mission.fleet]
         self.fleet = Fleet(self.mission, known_grid(mission, known), mission.planner, stepped=False)
+        self.fleet.plan_budget_s = PLAN_BUDGET_S
         if log.recorder is not None:
             log.recorder.metadata("fleet", {v.name: f"vehicle{v.sysid}" for v in mission.fleet})
 
         def link(i: int) -> tuple[Any, Vehicle]:
             v = mission.fleet[i]
-            conn, vehicle = vehicle_link(vehicle_urls[i], sysid, wait_s, log.recorder, signing_key,
-                                         name=f"vehicle{v.sysid}", compid=SERVICE_COMPID, option="--vehicle")
+            try:
+                conn, vehicle = vehicle_link(vehicle_urls[i], sysid, wait_s, log.recorder, signing_key,
+                                             name=f"vehicle{v.sysid}", compid=SERVICE_COMPID, option="--vehicle")
+            except LinkLostError as err:
+                raise LinkLostError(f"--vehicle {vehicle_urls[i]} ({v.name}): {err}") from None
             if vehicle.sysid != v.sysid:
                 conn.close()
                 raise LinkError(f"--vehicle {vehicle_urls[i]}: vehicle {vehicle.sysid} answers, but {v.name} is "
@@ -127,13 +132,21 @@ class FleetService:
                              f"a fleet go-to names its rover: {', '.join(map(str, self.sysids))}"))
             return
         warn = mavlink.MAV_SEVERITY_WARNING
+        if is_goto(msg) and i is None:  # for no rover of ours: nobody else here would answer it
+            self.voice.reply(msg, mavlink.MAV_RESULT_DENIED, (warn, f"no rover {target} in the fleet: "
+                                                                    f"{', '.join(map(str, self.sysids))}"))
+            return
         if is_goto(msg) and i is not None:
             cell = goto_cell(self.mission, msg)
+            lost = [r.name for r in self.crew.rovers if r is not None and r.link_lost]
             if isinstance(cell, str):
                 self.voices[i].reply(msg, mavlink.MAV_RESULT_DENIED, (warn, cell))
             elif self.crew.rovers[i] is None:
                 self.voices[i].reply(msg, mavlink.MAV_RESULT_TEMPORARILY_REJECTED,
                                      (warn, f"{self.mission.fleet[i].name} is not connected yet"))
+            elif lost:  # the fleet is planned from where every rover stands: each must be heard
+                self.voices[i].reply(msg, mavlink.MAV_RESULT_TEMPORARILY_REJECTED,
+                                     (warn, f"{', '.join(lost)}: link lost; the fleet waits for it"))
             elif self.asked[i].put(msg, cell) and msg.get_type() != "SET_POSITION_TARGET_GLOBAL_INT":
                 self.voices[i].ack(msg, mavlink.MAV_RESULT_IN_PROGRESS)  # in hand: the fleet stops first
             return
@@ -169,7 +182,7 @@ class FleetService:
             # Every go-to asked gets its final answer (the command protocol's): those not done, FAILED.
             why = f"go-to not done: {board.failed if board.failed_by is not None else STOPPED}"
             for rover, voice in zip(self.crew.rovers, self.voices, strict=True):
-                for msg in [] if rover is None else rover.pending():
+                for msg in [] if rover is None else rover.asked.drain():
                     voice.reply(msg, mavlink.MAV_RESULT_FAILED, (mavlink.MAV_SEVERITY_WARNING, why))
 
     def error(self) -> BaseException | None:
@@ -184,9 +197,13 @@ class FleetService:
             to_vehicle(conn, box.popleft(), self.signed)
 
     def _teller(self, i: int) -> Callable[[str], None]:
-        """What rover i would show on a terminal goes to the stations in its name (its progress line does not)."""
+        """What rover i would show on a terminal goes there with its name, and to the stations in its name (its
+        progress line does not)."""
+        name = self.mission.fleet[i].name
+
         def tell(text: str) -> None:
             if text.endswith("\n"):
+                print(f"{name}: {text.strip()}", flush=True)
                 self.voices[i].status((mavlink.MAV_SEVERITY_INFO, text.strip()))
         return tell
 

@@ -151,6 +151,13 @@ class FleetPlan:
     resolution: float
 
 
+def conflict_cells(radii_m: float | np.ndarray, gap_m: float, resolution: float,
+                   moves: Neighbourhood) -> float | np.ndarray:
+    """The distance in cells between two cells that two rovers (their radii summed: `radii_m`) may not hold at
+    once: a centre is never further than a move from a cell it holds."""
+    return (radii_m + gap_m) / resolution + float(moves.step.max())
+
+
 def _disk(distance_cells: float) -> np.ndarray:
     """Offsets (dx, dy) of the cells whose centres lie within `distance_cells` of a cell's centre."""
     r = math.ceil(distance_cells)
@@ -161,7 +168,7 @@ def _disk(distance_cells: float) -> np.ndarray:
 
 def plan_fleet(blocked: np.ndarray, resolution: float, members: list[FleetMember], *, connectivity: int = 4,
                gap_m: float = 0.3, start_hold_s: float = START_HOLD_S, max_expansions: int = MAX_EXPANDED,
-               max_restarts: int = MAX_RESTARTS, max_nodes: int = MAX_NODES) -> FleetPlan:
+               max_restarts: int = MAX_RESTARTS, max_nodes: int = MAX_NODES, max_s: float = INF) -> FleetPlan:
     """Timed routes for `members` on the map `blocked[y, x]` (cells of `resolution` metres) that keep every
     two rovers' centres at least their radii plus `gap_m` apart; raises NoRouteError naming the rover that
     found none (alone, or around the others).
@@ -181,6 +188,8 @@ def plan_fleet(blocked: np.ndarray, resolution: float, members: list[FleetMember
         max_expansions (int, MAX_EXPANDED): per rover and search.
         max_restarts (int, MAX_RESTARTS): priority escalations before conflict-based search.
         max_nodes (int, MAX_NODES): conflict-based search nodes before giving up.
+        max_s (float, inf): seconds of conflict-based search before giving up (a service's fleet stands
+            meanwhile).
     """
     t0 = time.perf_counter()
     fleet = _Fleet(np.asarray(blocked, dtype=bool), resolution, members, neighbourhood(connectivity), gap_m,
@@ -188,7 +197,7 @@ def plan_fleet(blocked: np.ndarray, resolution: float, members: list[FleetMember
     routes, order, restarts = fleet.prioritized(start_hold_s, max_restarts)
     method = "prioritized"
     if routes is None:
-        routes, method = fleet.conflict_based(max_nodes), "conflict-based"
+        routes, method = fleet.conflict_based(max_nodes, t0 + max_s), "conflict-based"
     return FleetPlan(routes, order, sum(r.travel_s for r in routes), max(r.travel_s for r in routes),
                      float(sum(fleet.alone)), restarts, method, time.perf_counter() - t0,
                      [m.vehicle.radius_m for m in members], resolution)
@@ -218,11 +227,11 @@ class _Fleet:
                 if cell in cells[:i]:
                     raise NoRouteError(f"{members[i].name}: {what} on the same cell as "
                                        f"{members[cells.index(cell)].name}, {list(cell)}")
-        reach = float(moves.step.max())  # a centre is never further than a move from a cell it occupies
+        reach = float(moves.step.max())
         r = [m.vehicle.radius_m for m in members]
         # Conflict distance in cells between each two rovers, and the reservation disk of each (against the
         # widest rover).
-        self.apart = (np.add.outer(r, r) + gap_m) / resolution + reach
+        self.apart = conflict_cells(np.add.outer(r, r), gap_m, resolution, moves)
         ends = np.array([m.goals[-1] if m.goals else m.start for m in members], dtype=float).reshape(-1, 2)
         for i in range(len(members)):
             for j in range(i):
@@ -288,13 +297,17 @@ class _Fleet:
             order = [failed, *(i for i in order if i != failed)]
         return None, order, restarts
 
-    def conflict_based(self, max_nodes: int) -> list[TimedRoute]:
-        """CBS from every rover's route alone; NoRouteError after `max_nodes` nodes."""
+    def conflict_based(self, max_nodes: int, until: float = INF) -> list[TimedRoute]:
+        """CBS from every rover's route alone; NoRouteError after `max_nodes` nodes or at `until`
+        (time.perf_counter)."""
         root = list(self.alone_routes)
         heap: list[tuple[float, int, list[TimedRoute], dict[int, list[_Keep]]]] = [
             (sum(r.travel_s for r in root), 0, root, {})]
         pushed = 1
         while heap and pushed <= max_nodes:
+            if time.perf_counter() > until:
+                raise NoRouteError(f"no conflict-free routes for the fleet found in {pushed} search nodes, the time "
+                                   f"allowed ({', '.join(m.name for m in self.members)})")
             _, _, routes, constraints = heapq.heappop(heap)
             conflict = self.first_conflict(routes)
             if conflict is None:

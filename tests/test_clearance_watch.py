@@ -70,7 +70,7 @@ def test_a_pass_near_a_blocked_cell_and_through_it_is_one_spell_with_one_collisi
     assert s.min_clearance_m == 0.0
     kinds = [(e["kind"], e.get("inside")) for e in _events(tmp_path / "run.mcap")]
     assert kinds == [("clearance", False), ("clearance", True), ("clearance", False), ("clearance", False)]
-    assert shown[0].startswith("clearance violation: the rover's centre 0.20 m from a blocked cell")
+    assert shown[0].startswith("clearance violation: the rover at (5.80, 5.25) m has its centre 0.20 m from a blocked")
     assert shown[1].startswith("collision: the rover's centre is inside blocked cell (12, 10)")
     assert len(shown) == 3  # the two violations and the collision; "clear again" goes only to the log
 

@@ -657,8 +657,8 @@ class MissionRun:
             self._notice("clearance", f"collision: the rover's centre is inside blocked cell ({x}, {y}) at "
                          f"({e:.2f}, {n:.2f})", "error", clearance_m=0.0, inside=True, east=e, north=n)
         elif new:
-            self._notice("clearance", f"clearance violation: the rover's centre {d:.2f} m from a blocked cell at "
-                         f"({e:.2f}, {n:.2f}), within its radius {r:g} m", clearance_m=d, inside=False,
+            self._notice("clearance", f"clearance violation: the rover at ({e:.2f}, {n:.2f}) m has its centre "
+                         f"{d:.2f} m from a blocked cell, within its radius {r:g} m", clearance_m=d, inside=False,
                          east=e, north=n)
 
     def _watch_stall(self) -> None:

@@ -3,7 +3,8 @@
 For 2, 4, 10 and 25 rovers (seeded random starts and goals on free cells of the bundled warehouse,
 the rovers of its mission's vehicle), `plan_fleet` (planning/fleet.py) against a plain prioritized
 planner that ignores turns (the same SIPP with every heading change free, its routes then timed as
-the rover drives them, pivots included; same queries, same run). Reports planning seconds, the sum of
+the rover drives them, pivots included; one priority order, no swaps tried; same queries, same run).
+Reports planning seconds, the sum of
 travel times, the makespan, the lower bound (each rover alone), which method found the routes
 (prioritized, or CBS after how many escalations) and the conflicts `fleet_conflicts` finds.
 
@@ -122,7 +123,7 @@ def main() -> None:
             t0 = time.perf_counter()
             flat_members = members_for(mission, n, seed, turns=False)
             try:
-                flat = plan_fleet(blocked, res, flat_members, gap_m=GAP_M)
+                flat = plan_fleet(blocked, res, flat_members, gap_m=GAP_M, improve_tries=0)  # plain: one order
                 flat_s = time.perf_counter() - t0
                 flat_ratio = f"{timed_as_driven(flat, flat_members, mission) / plan.lower_bound_s:.3f}"
             except NoRouteError:

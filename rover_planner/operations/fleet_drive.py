@@ -263,9 +263,11 @@ class FleetRover(MissionRun):
         self._ended_at = -1  # where it stood when its mission last ended short of what it holds
         self.limit = 0  # the last cell its mission reaches
         self.turns = set(turning_point_indices(self.cells).tolist())
+        # Where the route visits each goal: the first time after the one before, and the last at its end (a route
+        # may pass over its last goal and come back to it, having made way for another).
         self.goal_cells = {len(self.cells) - 1}
         k = 0
-        for goal in self.goals:
+        for goal in self.goals[:-1]:
             hits = np.nonzero((self.cells[k:] == np.array(goal)).all(axis=1))[0]
             if len(hits):
                 k += int(hits[0])
@@ -295,6 +297,9 @@ class FleetRover(MissionRun):
             self.mission.vehicle.acceptance_radius_m(self.res) + self.res
         if not far:
             super()._reached(seq)
+
+    def _visits_goal(self, seq: int) -> bool:
+        return self.route is not None and int(self.route.marks[seq]) in self.goal_cells
 
     def _open_limit(self) -> int:
         """The last cell of its route the graph lets this rover reach now."""
@@ -566,7 +571,9 @@ class FleetRover(MissionRun):
         set_mode(self.conn, self.vehicle, "HOLD", timeout_s=0.1, retries=20)
         self.mode = ROVER_MODES["HOLD"]
         self._stand_still()  # the fleet is planned from where each rover stands, not from where it braked
-        # A rover done stays where it stands, unless the fleet needs it out of the way for a while.
+        # A goal it stopped on is reached (its route from there would visit it at its start, never an item); a
+        # rover done stays where it stands, unless the fleet needs it out of the way for a while.
+        self._reached_where_it_stands()
         here = self._here()
         asked = self.goto[1] if self.goto is not None else None
         self.board.post(self.index, "stopped", self.clock(), RoverStop(

@@ -810,11 +810,17 @@ class MissionRun:
         radius = self.mission.vehicle.acceptance_radius_m(self.res)
         for seq in range(1, last + 1):
             cell = self.route.cells[self.route.marks[seq]]
-            if self.goals and tuple(int(v) for v in cell) == self.goals[0] and self.position is not None and \
+            if self.goals and tuple(int(v) for v in cell) == self.goals[0] and self._visits_goal(seq) and \
+                    self.position is not None and \
                     math.dist(((cell + 0.5) * self.res).tolist(), self.position) <= radius + self.res:
                 self._reached(seq)
         if complete and self.goals:
             self.ended = True
+
+    def _visits_goal(self, seq: int) -> bool:
+        """Whether item `seq`, on the next goal's cell, is the route's visit of it (a route alone visits a goal
+        the first time it gets there)."""
+        return True
 
     def _reached(self, seq: int) -> None:
         if self.route is None or not 1 <= seq < len(self.route.marks):
@@ -826,7 +832,7 @@ class MissionRun:
             self.complete = True
         if not self.summary.waypoints_reached or self.summary.waypoints_reached[-1] != cell:
             self.summary.waypoints_reached.append(cell)
-        if self.goals and cell == self.goals[0]:
+        if self.goals and cell == self.goals[0] and self._visits_goal(seq):
             self.goals.pop(0)
             self.ended_early = 0
             self.log.event("goal", "info", f"goal {cell} reached", goal=list(cell))

@@ -18,7 +18,9 @@ keeps them apart at every instant (`fleet_conflicts` checks that by sampling, in
 Prioritized planning reserves, for each planned rover, every cell within that distance of a
 cell it holds, for that time; rovers not yet planned hold their start cells for `start_hold_s`.
 When a rover finds no route (or only after `max_expansions`), it is moved to the front of the
-order and the fleet planned again (priority escalation). Priorities cannot solve everything:
+order and the fleet planned again (priority escalation). The first order, longest route alone
+first, is seldom the best: a few swaps of two rovers' priorities are tried, each kept where the
+sum of travel times falls (hill-climbing, Bennewitz et al. 2002). Priorities cannot solve everything:
 in a head-on swap down a corridor with a bay, whichever rover goes first drives straight
 through and the other is trapped. After `max_restarts` escalations, conflict-based search
 (CBS, Sharon et al. 2015) takes over: from every rover's route alone, the first encounter of
@@ -43,6 +45,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import random
 import time
 from dataclasses import dataclass, field
 
@@ -60,6 +63,7 @@ EPS = 1e-9
 START_HOLD_S = 5.0  # how long a rover not yet planned is taken to hold its start cell
 MAX_RESTARTS = 4  # priority escalations before conflict-based search takes over
 MAX_NODES = 2000  # conflict-based search nodes before the fleet counts as unplannable
+IMPROVE_TRIES = 5  # priority swaps tried on a prioritized plan (warehouse_fleet10: sum 1.165x -> 1.097x the bound)
 # A conflict-based search constraint on a rover: keep out of the conflict distance of cell (x, y), which rover j
 # holds, from one time until another.
 _Keep = tuple[int, int, int, float, float]
@@ -168,7 +172,8 @@ def _disk(distance_cells: float) -> np.ndarray:
 
 def plan_fleet(blocked: np.ndarray, resolution: float, members: list[FleetMember], *, connectivity: int = 4,
                gap_m: float = 0.3, start_hold_s: float = START_HOLD_S, max_expansions: int = MAX_EXPANDED,
-               max_restarts: int = MAX_RESTARTS, max_nodes: int = MAX_NODES, max_s: float = INF) -> FleetPlan:
+               max_restarts: int = MAX_RESTARTS, max_nodes: int = MAX_NODES, max_s: float = INF,
+               improve_tries: int = IMPROVE_TRIES) -> FleetPlan:
     """Timed routes for `members` on the map `blocked[y, x]` (cells of `resolution` metres) that keep every
     two rovers' centres at least their radii plus `gap_m` apart; raises NoRouteError naming the rover that
     found none (alone, or around the others).
@@ -190,13 +195,17 @@ def plan_fleet(blocked: np.ndarray, resolution: float, members: list[FleetMember
         max_nodes (int, MAX_NODES): conflict-based search nodes before giving up.
         max_s (float, inf): seconds of conflict-based search before giving up (a service's fleet stands
             meanwhile).
+        improve_tries (int, IMPROVE_TRIES): priority swaps tried on a prioritized plan, each kept where it
+            lowers the sum of travel times (`_Fleet.improve`).
     """
     t0 = time.perf_counter()
     fleet = _Fleet(np.asarray(blocked, dtype=bool), resolution, members, neighbourhood(connectivity), gap_m,
                    max_expansions)
     routes, order, restarts = fleet.prioritized(start_hold_s, max_restarts)
     method = "prioritized"
-    if routes is None:
+    if routes is not None:
+        routes, order = fleet.improve(routes, order, start_hold_s, improve_tries)
+    else:
         routes, method = fleet.conflict_based(max_nodes, t0 + max_s), "conflict-based"
     return FleetPlan(routes, order, sum(r.travel_s for r in routes), max(r.travel_s for r in routes),
                      float(sum(fleet.alone)), restarts, method, time.perf_counter() - t0,
@@ -272,30 +281,61 @@ class _Fleet:
         none); None after `max_restarts` escalations. Also the order and the escalations tried."""
         order = sorted(range(len(self.members)), key=lambda i: -self.alone[i])  # least slack first
         for restarts in range(max_restarts + 1):
-            routes: dict[int, TimedRoute] = {}
-            planned = self._held()  # what the routes planned so far hold
-            failed = None
-            for n, i in enumerate(order):
-                reserved = self._held()
-                reserved.extend(planned)
-                for j in order[n + 1:]:  # not planned yet: at its start for a while
-                    sx, sy = self.members[j].start
-                    _reserve_cells(reserved, self.disks[j], np.array([sx]), np.array([sy]), self.w, self.h,
-                                   np.zeros(1), np.full(1, start_hold_s))
-                route = self._plan(i, reserved)
-                if route is None:
-                    failed = i
-                    break
-                routes[i] = route
-                held = self._held()
-                _reserve_cells(held, self.disks[i], *route.cells.T, self.w, self.h, *occupancy(route)[1:])
-                planned.extend(held.compact())
+            routes, failed = self._in_order(order, start_hold_s)
             if failed is None:
                 return [routes[i] for i in range(len(self.members))], order, restarts
             if order[0] == failed:
                 break
             order = [failed, *(i for i in order if i != failed)]
         return None, order, restarts
+
+    def improve(self, routes: list[TimedRoute], order: list[int], start_hold_s: float,
+                tries: int) -> tuple[list[TimedRoute], list[int]]:
+        """Hill-climbing on the priority order (Bennewitz, Burgard and Thrun 2002): the priorities of two rovers
+        swapped at random (seeded, so the same plan comes on any machine), the fleet planned again from the
+        first of them on, the new routes kept when the sum of travel times falls; `tries` swaps."""
+        n = len(self.members)
+        rng = random.Random(0)
+        best = dict(enumerate(routes))
+        best_s = sum(r.travel_s for r in routes)
+        for _ in range(tries if n > 1 else 0):
+            a, b = sorted(rng.sample(range(n), 2))
+            swapped = list(order)
+            swapped[a], swapped[b] = swapped[b], swapped[a]
+            got, failed = self._in_order(swapped, start_hold_s, best, a)
+            if failed is None and sum(r.travel_s for r in got.values()) < best_s - EPS:
+                best, best_s, order = got, sum(r.travel_s for r in got.values()), swapped
+        return [best[i] for i in range(n)], order
+
+    def _in_order(self, order: list[int], start_hold_s: float, kept: dict[int, TimedRoute] | None = None,
+                  start: int = 0) -> tuple[dict[int, TimedRoute], int | None]:
+        """Each rover of `order` planned around the ones before it (rovers not planned yet at their starts for
+        `start_hold_s`), those of order[:start] keeping their routes in `kept`: the routes, and the rover that
+        found none (None: every one did)."""
+        routes = {i: (kept or {})[i] for i in order[:start]}
+        planned = self._held()  # what the routes planned so far hold
+        for i in order[:start]:
+            planned.extend(self._holding(i, routes[i]))
+        for n in range(start, len(order)):
+            i = order[n]
+            reserved = self._held()
+            reserved.extend(planned)
+            for j in order[n + 1:]:  # not planned yet: at its start for a while
+                sx, sy = self.members[j].start
+                _reserve_cells(reserved, self.disks[j], np.array([sx]), np.array([sy]), self.w, self.h,
+                               np.zeros(1), np.full(1, start_hold_s))
+            route = self._plan(i, reserved)
+            if route is None:
+                return routes, i
+            routes[i] = route
+            planned.extend(self._holding(i, route))
+        return routes, None
+
+    def _holding(self, i: int, route: TimedRoute) -> Reservations:
+        """What rover i's route keeps from the others: every cell within reach of one it holds, while it does."""
+        held = self._held()
+        _reserve_cells(held, self.disks[i], *route.cells.T, self.w, self.h, *occupancy(route)[1:])
+        return held.compact()
 
     def conflict_based(self, max_nodes: int, until: float = INF) -> list[TimedRoute]:
         """CBS from every rover's route alone; NoRouteError after `max_nodes` nodes or at `until`

@@ -203,8 +203,7 @@ class GotoQueue:
         """Whether it was put (not a resend)."""
         key = (msg.get_srcSystem(), msg.get_srcComponent(), cell)
         with self._lock:
-            if any((m.get_srcSystem(), m.get_srcComponent(), c) == key
-                   for m, c in [*self._items, *([self._held] if self._held else [])]):
+            if any((m.get_srcSystem(), m.get_srcComponent(), c) == key for m, c in self._unanswered()):
                 return False
             self._items.append((msg, cell))
             return True
@@ -223,9 +222,13 @@ class GotoQueue:
     def drain(self) -> list[Any]:
         """Every go-to frame not answered (the one in hand first), taken."""
         with self._lock:
-            items = [m for m, _ in [*([self._held] if self._held else []), *self._items]]
+            items = [m for m, _ in self._unanswered()]
             self._items, self._held = deque(), None
             return items
+
+    def _unanswered(self) -> list[Asked]:
+        """The one in hand first, then those waiting (under the lock)."""
+        return [*([self._held] if self._held else []), *self._items]
 
 
 class FleetRover(MissionRun):

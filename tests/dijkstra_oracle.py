@@ -105,14 +105,19 @@ def oracle_lattice_tour_cost(
     start_heading: float | None,
     change_cost: float,
     cell_cost: np.ndarray | None = None,
+    cusp_cost: float = 0.0,
+    reverse_penalty: float = 1.0,
 ) -> float | None:
     """Least cost of a car route over `goals` in order, by Dijkstra over (cell, heading, goals done): every
-    primitive from every state whose `clear` cells are all on the map and free, costing its length,
-    `change_cost` per 45 degrees it turns, and `cell_cost` of its swept cells; starting in the heading nearest
-    `start_heading` (any without one), never turning on the spot."""
+    primitive from every state whose `clear` cells are all on the map and free, costing its length
+    (`reverse_penalty` times that backing up), `change_cost` per 45 degrees it turns, `cusp_cost` if it
+    changes gear, and `cell_cost` of its swept cells; starting in the heading nearest `start_heading` (any
+    without one), in either gear if the primitives reverse, never turning on the spot."""
     h, w = blocked.shape
 
-    first = range(8) if start_heading is None else [min(range(8), key=lambda k: (_turn(45.0 * k, start_heading), k))]
+    nearest = range(8) if start_heading is None else [min(range(8), key=lambda k: (_turn(45.0 * k, start_heading), k))]
+    gears = (0, 8) if any(p.reverse for p in primitives) else (0,)
+    first = [k + gear for k in nearest for gear in gears]
     d0 = _done_after(goals, *start, 0)
     best = {(start[0], start[1], k, d0): 0.0 for k in first}
     heap = [(0.0, start[0], start[1], k, d0) for k in first]
@@ -128,7 +133,7 @@ def oracle_lattice_tour_cost(
             cells = [(x + int(dx), y + int(dy)) for dx, dy in p.clear]
             if not all(0 <= cx < w and 0 <= cy < h and not blocked[cy, cx] for cx, cy in cells):
                 continue
-            nc = c + p.length + change_cost * abs(p.turn)
+            nc = c + p.length * (reverse_penalty if p.reverse else 1.0) + change_cost * abs(p.turn) + cusp_cost * p.cusp
             if cell_cost is not None:
                 nc += sum(cell_cost[y + int(dy), x + int(dx)] for dx, dy in p.swept)
             nx, ny = x + p.dx, y + p.dy

@@ -20,11 +20,14 @@ from hypothesis import strategies as st
 from rover_planner.mission.schema import load_mission
 from rover_planner.operations.sitl_process import free_udp_port
 from rover_planner.planning.car_lattice import (
+    REVERSE_PENALTY,
     CarLattice,
     Primitive,
     car_primitives,
     heading_index,
     primitive_ends,
+    reversed_legs,
+    reversing_primitives,
     route_marks,
 )
 from rover_planner.planning.moves import angle_between, compass_of_move
@@ -50,6 +53,27 @@ def test_primitives_are_drivable_and_symmetric(radius):
     for a, b in zip(table, table[10:] + table[:10], strict=True):
         assert (b.dx, b.dy) == (a.dy, -a.dx) and b.turn == a.turn and b.length == a.length
         assert b.swept.tolist() == [[y, -x] for x, y in a.swept.tolist()]
+
+
+@pytest.mark.parametrize("radius", RADII)
+def test_reversing_primitives_are_the_forward_ones_driven_tail_first(radius):
+    forward, table = car_primitives(radius), reversing_primitives(radius)
+    assert table[:40] == forward and len(table) == 160
+    backward = {(p.start % 8, p.end % 8, p.dx, p.dy): p for p in table if p.reverse}
+    for p in forward:
+        b = backward[(p.end, p.start, -p.dx, -p.dy)]
+        # The same centre line the other way: its cells in reverse order, the same ones needed free.
+        path = np.vstack([[0, 0], p.swept])
+        assert b.swept.tolist() == (path[::-1][1:] - [p.dx, p.dy]).tolist()
+        needed = {*map(tuple, (np.vstack([[0, 0], p.clear]) - [p.dx, p.dy]).tolist())} - {(0, 0)}
+        assert {*map(tuple, b.clear.tolist())} == needed
+        assert (b.length, b.radius, b.turn) == (p.length, p.radius, -p.turn)
+        if p.via >= 0:
+            assert (b.swept[b.via] + [p.dx, p.dy]).tolist() == p.swept[p.via].tolist()  # the same cell
+    for p in table:  # lattice headings: + 8 in reverse gear; a cusp exactly where the gear changes
+        assert (p.end >= 8) == p.reverse and p.cusp == ((p.start >= 8) != p.reverse)
+    # Every lattice heading leaves by 5 moves in each gear, and is arrived at by 10 (parent codes fit a nibble).
+    assert all(sum(p.start == k for p in table) == 10 and sum(p.end == k for p in table) == 10 for k in range(16))
 
 
 @st.composite
@@ -119,6 +143,48 @@ def test_car_lattice_matches_oracle(problem, radius, change_cost, start_heading,
     if len(goals) == 1:
         single = car.plan(start, goals[0], start_heading)
         assert single is not None and math.isclose(single.cost, expected, rel_tol=1e-9, abs_tol=1e-9)
+
+
+@given(car_problems(), st.sampled_from(RADII[:3]), st.sampled_from([0.0, 0.004, 1.5]),
+       st.sampled_from([0.0, 2.5, 12.0]), st.one_of(st.none(), st.sampled_from([0.0, 90.0, 200.0])),
+       st.integers(0, 2**31 - 1))
+def test_reversing_car_lattice_matches_oracle(problem, radius, change_cost, cusp_cost, start_heading, seed):
+    blocked, start, goals = problem
+    cell_cost = np.random.default_rng(seed).choice([0.0, 0.5, 3.0], size=blocked.shape)
+    table = reversing_primitives(radius)
+    expected = oracle_lattice_tour_cost(blocked, start, goals, table, start_heading, change_cost, cell_cost,
+                                        cusp_cost, REVERSE_PENALTY)
+    car = CarLattice(blocked, radius, change_cost, cell_cost=cell_cost, cusp_cost=cusp_cost)
+    result, reached = car.plan_tour(start, goals, start_heading, arrival_bound=math.inf)
+    if expected is None:
+        assert result is None and reached < len(goals)
+        return
+    assert result is not None and reached == len(goals)
+    assert math.isclose(result.cost, expected, rel_tol=1e-9, abs_tol=1e-9)
+    prims = [table[p] for p in result.primitives.tolist()]
+    if start_heading is not None and prims:
+        assert prims[0].start % 8 == heading_index(start_heading)
+    assert all(b.start == a.end for a, b in itertools.pairwise(prims))  # gear and heading carried on
+
+
+def test_a_car_facing_a_dead_end_backs_out_and_says_where():
+    # A lane 3 cells wide, closed to the north; the car faces the closed end, its goal behind it, and cannot
+    # turn round in the lane: forward only there is no route, backing up it reverses out, then drives on.
+    blocked = np.ones((14, 9), dtype=bool)
+    blocked[2:13, 3:6] = False  # the lane, x 3..5, y 2..12
+    blocked[0:3, :] = False  # open ground south of it
+    start, goal = (4, 11), (1, 1)
+    assert CarLattice(blocked, 1.0, 0.004).plan(start, goal, 0.0) is None
+    car = CarLattice(blocked, 1.0, 0.004, cusp_cost=5.0)
+    result = car.plan(start, goal, 0.0)
+    assert result is not None
+    prims = [car.primitives[p] for p in result.primitives.tolist()]
+    assert prims[0].reverse and not prims[-1].reverse and sum(p.cusp for p in prims) == 1
+    marks = np.union1d([0, len(result.cells) - 1], route_marks(result.primitives, car.primitives))
+    legs = reversed_legs(marks, result.primitives, car.primitives)
+    cusp = int(np.flatnonzero(np.diff(legs.astype(int)))[0])  # the leg after which the gear changes
+    assert legs[: cusp + 1].all() and not legs[cusp + 1 :].any()
+    assert primitive_ends(result.primitives, car.primitives)[sum(1 for p in prims if p.reverse) - 1] == marks[cusp + 1]
 
 
 def test_a_car_route_back_through_its_start_cell_is_exact():

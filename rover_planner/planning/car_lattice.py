@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from itertools import pairwise
 
@@ -69,6 +69,9 @@ _EDGE = 1e-6  # a sample this near a cell's edge is on the edge, in neither cell
 # Collecting a tour leg's arrivals: a heading that costs more than the best arrival plus a full circle
 # (2 pi R, its 8 heading changes) and LOOP_SLACK_CELLS is not considered for the next leg.
 LOOP_SLACK_CELLS = 4.0
+# Backing up is dearer than driving on (Nav2's Smac planners' reverse_penalty default): a car sees less
+# behind it (a forward lidar nothing), so of two routes that both reverse, the one that backs less wins.
+REVERSE_PENALTY = 2.0
 
 
 @dataclass(frozen=True)
@@ -85,6 +88,11 @@ class Primitive:
         via: for a 90-degree arc, the index into `swept` of a cell that is a waypoint too, so that the three
             straight legs through it split the turn (at most 37 degrees each from a radius of 3 cells on);
             -1 for the others.
+        reverse: driven backing up (the car faces `start`, moves tail first, and faces `end` after).
+        cusp: it begins by changing gear (forward to reverse or back): the car stops there first.
+
+    `start` and `end` are lattice headings: k * 45 degrees compass, plus 8 in reverse gear on a lattice
+    that reverses (`reversing_primitives`).
     """
 
     start: int
@@ -97,6 +105,8 @@ class Primitive:
     swept: np.ndarray
     clear: np.ndarray
     via: int = -1
+    reverse: bool = False
+    cusp: bool = False
 
 
 def _unit(k: int) -> np.ndarray:
@@ -243,6 +253,42 @@ def car_primitives(turn_radius_cells: float) -> tuple[Primitive, ...]:
     return tuple(_rotated(base[n * (k % 2) + i], k // 2) for k in range(N_HEADINGS) for i in range(n))
 
 
+def _backward(p: Primitive) -> Primitive:
+    """`p` driven tail first the other way: from its end (still facing p.end) back to its start, facing
+    p.start there; the cells it needs are p's, but for where it now starts and with where p started."""
+    end = np.array([p.dx, p.dy])
+    path = np.vstack([[0, 0], p.swept])[::-1] - end
+    clear = [c for c in dict.fromkeys(map(tuple, (np.vstack([[0, 0], p.clear]) - end).tolist())) if c != (0, 0)]
+    via = len(p.swept) - 2 - p.via if p.via >= 0 else -1  # the same cell, counted from the other end
+    return replace(p, start=p.end, end=p.start, turn=-p.turn, dx=-p.dx, dy=-p.dy, swept=path[1:],
+                   clear=np.array(clear, dtype=np.int64).reshape(-1, 2), via=via, reverse=True)
+
+
+@lru_cache(maxsize=8)
+def reversing_primitives(turn_radius_cells: float) -> tuple[Primitive, ...]:
+    """The lattice of a car that may back up (Reeds-Shepp's moves on car_primitives' geometry): 16 lattice
+    headings, k forward gear and k + 8 reverse gear, each leaving by car_primitives' 5 moves driven forward
+    or tail first (`reverse`), a change of gear (`cusp`) included. The first 40 are car_primitives' own, in
+    its order, so a route of forward moves indexes either table alike.
+
+    Example:
+        >>> table = reversing_primitives(3.6)
+        >>> len(table), table[:40] == car_primitives(3.6)
+        (160, True)
+        >>> back = next(p for p in table if p.reverse and p.start == 0 and p.turn == 0)   # facing north, in gear
+        >>> (back.dx, back.dy), back.end, back.cusp   # a cell south, facing north still, now in reverse gear
+        ((0, -1), 8, True)
+    """
+    forward = car_primitives(turn_radius_cells)
+    backward = tuple(_backward(p) for p in forward)
+    out = list(forward)
+    for from_reverse, moves in ((False, backward), (True, forward), (True, backward)):
+        for q in moves:
+            out.append(replace(q, start=q.start + 8 * from_reverse, end=q.end + 8 * q.reverse,
+                               cusp=from_reverse != q.reverse))
+    return tuple(out)
+
+
 def heading_index(compass_deg: float) -> int:
     """The lattice heading nearest a compass bearing."""
     return int(np.argmin(angle_between(compass_deg, neighbourhood(N_HEADINGS).compass)))
@@ -254,13 +300,15 @@ def _expand_lattice(
     p_end: np.ndarray, p_code: np.ndarray, p_dx: np.ndarray, p_dy: np.ndarray, p_cost: np.ndarray,
     clear_at: np.ndarray, clear_off: np.ndarray, swept_at: np.ndarray, swept_off: np.ndarray, g: np.ndarray,
     flags: np.ndarray, touched: np.ndarray, n_touched: int, rk: np.ndarray, rs: np.ndarray, rn: np.ndarray,
-    heads: np.ndarray, queue: np.ndarray, budget: int, collect_f: float,
+    heads: np.ndarray, queue: np.ndarray, budget: int, collect_f: float, shift: int,
 ) -> tuple[int, int, int, int]:
-    """search_core._expand's loop over lattice states (cell << 3 | heading), moving by primitives (the state
-    found at the goal expanded too): those leaving heading k are leaving[k]; primitive p needs every cell at
+    """search_core._expand's loop over lattice states (cell << shift | lattice heading), moving by primitives
+    (the state found at the goal expanded too): those leaving heading k are leaving[k]; primitive p needs every cell at
     clear_off[clear_at[p]:clear_at[p+1]] (offsets from its start) free, pays p_cost[p] and the cell costs
     of its swept cells, and ends p_off[p] away in heading p_end[p], where it is parent code p_code[p]."""
     n_leaving = leaving.shape[1]
+    n_headings = 1 << shift
+    mask = n_headings - 1
     costly = cell_cost.shape[0] > 0
     gy = goal // row
     gx = goal - gy * row
@@ -284,12 +332,12 @@ def _expand_lattice(
             break
         flags[s] |= _CLOSED
         expanded += 1
-        cell = s >> 3
+        cell = s >> shift
         gs = g[s]
         y = cell // row
         x = cell - y * row
         for j in range(n_leaving):
-            p = leaving[s & 7, j]
+            p = leaving[s & mask, j]
             ok = True
             for c in range(clear_at[p], clear_at[p + 1]):
                 if blocked[cell + clear_off[c]]:
@@ -297,7 +345,7 @@ def _expand_lattice(
                     break
             if not ok:
                 continue
-            ns = ((cell + p_off[p]) << 3) + p_end[p]
+            ns = ((cell + p_off[p]) << shift) + p_end[p]
             if flags[ns] & _CLOSED:
                 continue
             ng = gs + p_cost[p]
@@ -322,9 +370,9 @@ def _expand_lattice(
                 status, found = _FOUND, s
                 break
             arrived = 0
-            for k in range(8):
-                arrived += (flags[(goal << 3) + k] & _CLOSED) != 0
-            if arrived == 8:
+            for k in range(n_headings):
+                arrived += (flags[(goal << shift) + k] & _CLOSED) != 0
+            if arrived == n_headings:
                 status = _FOUND
                 break
     queue[0], queue[1], queue[2], queue[3] = free, used, size, np.int64(last)
@@ -359,20 +407,21 @@ def _seed_lattice(s0: int, start_g: np.ndarray, ox: int, oy: int, g: np.ndarray,
 
 @njit(cache=True)
 def _trace_lattice(found: int, flags: np.ndarray, arriving: np.ndarray, p_off: np.ndarray,
-                   p_start: np.ndarray) -> tuple[np.ndarray, int]:
+                   p_start: np.ndarray, shift: int) -> tuple[np.ndarray, int]:
     """The primitives from a start state to state `found`, in order, and that start state."""
+    mask = (1 << shift) - 1
     n = 0
     s = found
     while flags[s] & _NO_PARENT != _NO_PARENT:
-        p = arriving[s & 7, flags[s] & _NO_PARENT]
-        s = (((s >> 3) - p_off[p]) << 3) + p_start[p]
+        p = arriving[s & mask, flags[s] & _NO_PARENT]
+        s = (((s >> shift) - p_off[p]) << shift) + p_start[p]
         n += 1
     out = np.empty(n, dtype=np.int64)
     s = found
     for i in range(n - 1, -1, -1):
-        p = arriving[s & 7, flags[s] & _NO_PARENT]
+        p = arriving[s & mask, flags[s] & _NO_PARENT]
         out[i] = p
-        s = (((s >> 3) - p_off[p]) << 3) + p_start[p]
+        s = (((s >> shift) - p_off[p]) << shift) + p_start[p]
     return out, s
 
 
@@ -390,12 +439,15 @@ def _ragged(rows: list[np.ndarray], row: int) -> tuple[np.ndarray, np.ndarray]:
 
 class LatticeWorkspace(SearchWorkspace):
     """search_core's buffers and driver over lattice states: the grid padded as far as a primitive
-    reaches, 8 headings per cell, the primitive table as flat arrays for the kernel."""
+    reaches, 8 lattice headings per cell (16 on a lattice that reverses), the primitive table as flat
+    arrays for the kernel. A primitive costs its length (REVERSE_PENALTY times that backing up),
+    `change_cost` per 45 degrees it turns and `cusp_cost` if it changes gear."""
 
     def __init__(self, blocked: np.ndarray, primitives: tuple[Primitive, ...], change_cost: float,
-                 cell_cost: np.ndarray | None = None) -> None:
+                 cell_cost: np.ndarray | None = None, cusp_cost: float = 0.0) -> None:
         reach = int(max(np.abs(p.clear).max() for p in primitives))
-        self._allocate(blocked, reach, N_HEADINGS, False, cell_cost)
+        n_headings = 2 * N_HEADINGS if any(p.reverse for p in primitives) else N_HEADINGS
+        self._allocate(blocked, reach, n_headings, False, cell_cost)
         self.primitives = primitives
         n = len(primitives)
         self.p_start = np.array([p.start for p in primitives], dtype=np.int64)
@@ -403,10 +455,11 @@ class LatticeWorkspace(SearchWorkspace):
         self.p_dx = np.array([p.dx for p in primitives], dtype=np.int64)
         self.p_dy = np.array([p.dy for p in primitives], dtype=np.int64)
         self.p_off = self.p_dy * self.row + self.p_dx
-        self.p_cost = np.array([p.length + change_cost * abs(p.turn) for p in primitives])
-        self.leaving = np.array([[i for i in range(n) if self.p_start[i] == k] for k in range(N_HEADINGS)],
+        self.p_cost = np.array([p.length * (REVERSE_PENALTY if p.reverse else 1.0) + change_cost * abs(p.turn)
+                                + cusp_cost * p.cusp for p in primitives])
+        self.leaving = np.array([[i for i in range(n) if self.p_start[i] == k] for k in range(n_headings)],
                                 dtype=np.int64)
-        arriving = [[i for i in range(n) if self.p_end[i] == k] for k in range(N_HEADINGS)]
+        arriving = [[i for i in range(n) if self.p_end[i] == k] for k in range(n_headings)]
         assert max(map(len, arriving)) < _NO_PARENT, "parent codes must fit the flag byte's low nibble"
         self.arriving = np.array(arriving, dtype=np.int64)
         self.p_code = np.array([arriving[self.p_end[i]].index(i) for i in range(n)], dtype=np.uint8)
@@ -421,15 +474,16 @@ class LatticeWorkspace(SearchWorkspace):
         goal_cell = self.cell_index(*goal)
 
         def seed() -> int:
-            return _seed_lattice(self.cell_index(*start) * N_HEADINGS, start_g, start[0] - goal[0], start[1] - goal[1],
-                                 self.g, self.flags, self.touched, self.rk, self.rs, self.rn, self.heads, self.queue)
+            return _seed_lattice(self.cell_index(*start) * self.n_headings, start_g, start[0] - goal[0],
+                                 start[1] - goal[1], self.g, self.flags, self.touched, self.rk, self.rs, self.rn,
+                                 self.heads, self.queue)
 
         def expand(budget: int, collect_f: float, n_touched: int, field: None) -> tuple[int, int, int, int]:
             return _expand_lattice(
                 self.blocked, self.cell_cost, self.row, goal_cell, self.leaving, self.p_off, self.p_end, self.p_code,
                 self.p_dx, self.p_dy, self.p_cost, self.clear_at, self.clear_off, self.swept_at, self.swept_off,
                 self.g, self.flags, self.touched, n_touched, self.rk, self.rs, self.rn, self.heads, self.queue,
-                budget, collect_f,
+                budget, collect_f, self.shift,
             )
 
         # The kernel expands the goal state it finds (a loop on from there may arrive in another heading).
@@ -437,36 +491,39 @@ class LatticeWorkspace(SearchWorkspace):
                             expands_found=True)
 
     def _route(self, start: tuple[int, int], state: int, expanded: int, t0: float) -> SearchResult:
-        prims, first = _trace_lattice(state, self.flags, self.arriving, self.p_off, self.p_start)
-        cell = first >> 3
+        prims, first = _trace_lattice(state, self.flags, self.arriving, self.p_off, self.p_start, self.shift)
+        cell = first >> self.shift
         y, x = divmod(cell, self.row)
         cells = [np.array([[x - self.pad, y - self.pad]], dtype=np.int64)]
         for p in prims.tolist():
             cells.append(cells[-1][-1] + self.primitives[p].swept)
         return SearchResult(np.concatenate(cells), float(self.g[state]), expanded, time.perf_counter() - t0,
-                            int(first & 7), primitives=prims)
+                            int(first & (self.n_headings - 1)), primitives=prims)
 
 
 class CarLattice:
     """The car lattice bound to one map (cells a car's centre may be in), reusing its buffers across queries.
 
     `change_cost` (cells) is paid per 45-degree heading change; `cell_cost[y, x]` (cells) for every cell
-    a primitive sweeps, as SearchWorkspace says.
+    a primitive sweeps, as SearchWorkspace says. With `cusp_cost` (cells) the car may also back up
+    (`reversing_primitives`), paying that at every change of gear and REVERSE_PENALTY per cell backed.
     """
 
     def __init__(self, blocked: np.ndarray, turn_radius_cells: float, change_cost: float,
-                 cell_cost: np.ndarray | None = None) -> None:
+                 cell_cost: np.ndarray | None = None, cusp_cost: float | None = None) -> None:
         self.turn_radius_cells = turn_radius_cells
         self.change_cost = change_cost
-        self.primitives = car_primitives(turn_radius_cells)
-        self.workspace = LatticeWorkspace(blocked, self.primitives, change_cost, cell_cost)
+        self.reverses = cusp_cost is not None
+        self.primitives = (reversing_primitives if self.reverses else car_primitives)(turn_radius_cells)
+        self.workspace = LatticeWorkspace(blocked, self.primitives, change_cost, cell_cost, cusp_cost or 0.0)
 
     def start_costs(self, start_heading: float | None) -> np.ndarray:
-        """Only the lattice heading nearest the start heading (a car does not turn on the spot); any without one."""
-        costs = np.zeros(N_HEADINGS)
+        """Only the lattice heading nearest the start heading (a car does not turn on the spot), in either
+        gear (it stands still: no cusp to pay); any heading without one."""
+        costs = np.zeros(self.workspace.n_headings)
         if start_heading is not None:
             costs[:] = np.inf
-            costs[heading_index(start_heading)] = 0.0
+            costs[heading_index(start_heading) :: N_HEADINGS] = 0.0
         return costs
 
     def plan(self, start: tuple[int, int], goal: tuple[int, int], start_heading: float | None = None,
@@ -494,7 +551,7 @@ class CarLattice:
         """
         loop = 2.0 * math.pi * self.turn_radius_cells + 8.0 * self.change_cost + LOOP_SLACK_CELLS
         bound = loop if arrival_bound is None else arrival_bound
-        no_turn = np.where(np.eye(N_HEADINGS, dtype=bool), 0.0, np.inf)
+        no_turn = np.where(np.eye(self.workspace.n_headings, dtype=bool), 0.0, np.inf)
 
         def tour(collect_up_to: float) -> tuple[SearchResult | None, int]:
             def leg(here: tuple[int, int], goal: tuple[int, int], start_g: np.ndarray,
@@ -516,13 +573,26 @@ def primitive_ends(primitives: np.ndarray, table: tuple[Primitive, ...]) -> np.n
 
 def route_marks(primitives: np.ndarray, table: tuple[Primitive, ...]) -> np.ndarray:
     """Indices into the route's dense cells of the waypoints between which straight legs follow the arcs:
-    the ends of every primitive that turns, and the `via` cell of each 90-degree one (the chord of a
-    45-degree arc of radius R strays at most R (1 - cos 22.5 deg), 0.08 R, from it)."""
+    the ends of every primitive that turns, the `via` cell of each 90-degree one (the chord of a
+    45-degree arc of radius R strays at most R (1 - cos 22.5 deg), 0.08 R, from it), and every cusp (where
+    the car stops to change gear)."""
     ends = primitive_ends(primitives, table)
     starts = np.concatenate([[0], ends[:-1]]).astype(np.int64)
     turning = np.array([table[p].turn != 0 for p in primitives.tolist()], dtype=bool)
+    cusp = np.array([table[p].cusp for p in primitives.tolist()], dtype=bool)
     via = np.array([table[p].via for p in primitives.tolist()], dtype=np.int64)
-    return np.union1d(np.union1d(starts[turning], ends[turning]), starts[via >= 0] + 1 + via[via >= 0])
+    marks = np.union1d(np.union1d(starts[turning], ends[turning]), starts[via >= 0] + 1 + via[via >= 0])
+    return np.union1d(marks, starts[cusp & (starts > 0)])
+
+
+def reversed_legs(marks: np.ndarray, primitives: np.ndarray, table: tuple[Primitive, ...]) -> np.ndarray:
+    """For each waypoint after the first (`marks`: indices into the route's dense cells, cusps among them),
+    whether the leg to it is driven backing up."""
+    backing = np.array([table[p].reverse for p in primitives.tolist()], dtype=bool)
+    if not backing.any():
+        return np.zeros(max(len(marks) - 1, 0), dtype=bool)
+    owner = np.searchsorted(primitive_ends(primitives, table), np.asarray(marks[1:]), side="left")
+    return backing[np.minimum(owner, len(backing) - 1)]
 
 
 def lattice_metrics(primitives: np.ndarray, table: tuple[Primitive, ...], resolution: float,

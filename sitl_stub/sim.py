@@ -38,7 +38,7 @@ from sitl_stub.mission_server import CAPACITY, NAV_COMMANDS, Item, MissionServer
 from sitl_stub.param_server import ParamServer
 from sitl_stub.params import Params
 from sitl_stub.telemetry import Schedule
-from sitl_stub.vehicle import Leg, VehicleState, bearing, leg_progress, step, wrap180
+from sitl_stub.vehicle import Leg, VehicleState, bearing, course, leg_progress, step, wrap180
 from sitl_stub.world import World, discs_in_view
 
 MANUAL, HOLD, AUTO, RTL, GUIDED, INITIALISING = 0, 4, 10, 11, 15, 16
@@ -141,6 +141,8 @@ class Simulator:
         self.leg_origin = (self.vehicle.x, self.vehicle.y)
         self.hold_until: float | None = None
         self.speed_override: float | None = None
+        self.reversed = False  # AR_WPNav's _reversed: MAV_CMD_DO_SET_REVERSE in a mission
+        self.do_loaded: int | None = None  # AP_Mission's _do_cmd loaded by set_current_cmd while not running
         self.guided: tuple[float, float] | None = None
         self.collisions = 0
         self.others: list[Simulator] = []  # the fleet's other rovers, in the same world (run_vehicles)
@@ -376,7 +378,7 @@ class Simulator:
             return
         target = self._home_local if item.command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH else self._target(item)
         leg = Leg(self.leg_origin, target, self._stops_at(self.current, target))
-        if not step(v, leg, self.params, dt, self.speed_override):
+        if not step(v, leg, self.params, dt, self.speed_override, self.reversed):
             return
         self.leg_origin = target
         if item.command == mavlink.MAV_CMD_NAV_WAYPOINT and not self.reached_wp:
@@ -410,6 +412,8 @@ class Simulator:
         return self._stops[2]
 
     def _stops_at_now(self, seq: int, target: tuple[float, float]) -> bool:
+        if self.missions.item(seq).command == mavlink.MAV_CMD_NAV_WAYPOINT and int(self.missions.item(seq).param1) > 0:
+            return True  # a hold time: ModeAuto::do_nav_wp's always_stop_at_destination
         nxt = next((self.missions.item(s) for s in range(seq + 1, self.missions.count)
                     if self.missions.item(s).command in NAV_COMMANDS), None)
         if nxt is None or nxt.command != mavlink.MAV_CMD_NAV_WAYPOINT:
@@ -429,6 +433,7 @@ class Simulator:
         self.nav_loaded = False
         self.nav_item = None
         self.hold_until = None
+        self.do_loaded = None
 
     def _start(self) -> None:
         """AP_Mission::start(): running, from the first command."""
@@ -452,7 +457,9 @@ class Simulator:
             self._start()  # "illogical to ever resume flying to a command that has been excluded"
             return
         self.nav_item = self.missions.item(self.current)
-        if self.nav_loaded:
+        if self.do_loaded is not None:
+            self._set_current_cmd(self.do_loaded)  # "restart the active do command, which will also load the nav"
+        elif self.nav_loaded:
             self._set_current_cmd(self.current)
         self._send_mission_current(None)
 
@@ -460,6 +467,7 @@ class Simulator:
         """AP_Mission::advance_current_nav_cmd(): start the do-commands on the way and the next navigation
         command from `start` (default: after the current one); False at the end of the mission."""
         index = start or (1 if self.current == 0 else self.current + 1)
+        self.do_loaded = None
         while index < self.missions.count:
             item = self.missions.item(index)
             self.statustext(mavlink.MAV_SEVERITY_INFO, f"Mission: {index} {_TYPE.get(item.command, 'Unknown')}")
@@ -473,6 +481,8 @@ class Simulator:
                 return True
             if item.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and item.param2 > 0:
                 self.speed_override = item.param2
+            if item.command == mavlink.MAV_CMD_DO_SET_REVERSE:
+                self.reversed = int(item.param1) == 1  # ModeAuto::do_set_reverse: cmd.p1 == 1
             # A do-command verifies at once (ModeAuto::verify_command) and is reported like any other.
             self.reply(mavlink.MAVLink_mission_item_reached_message(index), None)
             index += 1
@@ -501,6 +511,8 @@ class Simulator:
             if nav is None:
                 self.current = 0
                 return False
+            # The first do-command on the way is loaded, not run: resume() restarts from it.
+            self.do_loaded = index if index < nav else None
             self.current, self.nav_item, self.nav_loaded = nav, self.missions.item(nav), True
             self.reached_wp = False
             self.mission_state = STOPPED
@@ -533,6 +545,7 @@ class Simulator:
             self.mode = mode
             self.leg_origin = (self.vehicle.x, self.vehicle.y)
             self.speed_override = None  # as ArduPilot: entering a mode starts from WP_SPEED
+            self.reversed = False  # Mode::enter(): init_reversed_flag()
             if mode != GUIDED:
                 self.guided = None
             if mode == AUTO:
@@ -690,7 +703,7 @@ class Simulator:
         lat, lon = round(here.lat * 1e7), round(here.lon * 1e7)
         alt_mm = round(self.origin.alt * 1000)
         yaw = math.radians(wrap180(v.heading))
-        vn, ve = v.speed * math.cos(math.radians(v.heading)), v.speed * math.sin(math.radians(v.heading))
+        vn, ve = v.speed * math.cos(math.radians(course(v))), v.speed * math.sin(math.radians(course(v)))
         if name == "HEARTBEAT":
             base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
             # GCS_MAVLINK_Rover::vehicle_system_status: by mode, not by arming
@@ -902,7 +915,7 @@ def _run_lockstep(sims: list[Simulator], duration: float | None) -> None:
 
 # AP_Mission::Mission_Command::type(), for the "Mission: %u %s" STATUSTEXT of AP_Mission::start_command
 _TYPE = {mavlink.MAV_CMD_NAV_WAYPOINT: "WP", mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH: "RTL",
-         mavlink.MAV_CMD_DO_CHANGE_SPEED: "ChangeSpeed"}
+         mavlink.MAV_CMD_DO_CHANGE_SPEED: "ChangeSpeed", mavlink.MAV_CMD_DO_SET_REVERSE: "SetReverse"}
 
 
 def _upcoming(items: list[Item], current: int, n: int = 3) -> list[tuple[int, int, int, float]]:

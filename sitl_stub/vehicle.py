@@ -7,7 +7,9 @@ WP_PIVOT_ANGLE the rover brakes to a stop, waits WP_PIVOT_DELAY, rotates in plac
 WP_PIVOT_RATE until within 5 degrees, then drives; otherwise it steers along the line
 from the previous waypoint to the next (a lookahead point on the leg), its turn rate
 limited by ATC_STR_RAT_MAX and its speed changes by ATC_ACCEL_MAX. A waypoint is
-reached inside WP_RADIUS or on crossing the line through it perpendicular to the leg.
+reached inside WP_RADIUS or on crossing the line through it perpendicular to the leg. Told to
+back up (MAV_CMD_DO_SET_REVERSE in a mission), it drives tail first by the same rules, its tail
+aimed where its nose was (AR_WPNav's bearing + 180); a change of direction brakes to a stop first.
 
 Example:
     >>> import numpy as np
@@ -44,6 +46,12 @@ class VehicleState:
     pivot_wait: float = 0.0
     distance: float = 0.0  # odometer, metres
     pivot_time: float = 0.0  # seconds spent turning in place
+    backing: bool = False  # moving (or last moved) tail first
+
+
+def course(v: VehicleState) -> float:
+    """The compass direction the rover moves in: its heading, or behind it while backing up."""
+    return (v.heading + 180.0 * v.backing) % 360.0
 
 
 @dataclass(frozen=True)
@@ -92,20 +100,38 @@ def reached(v: VehicleState, leg: Leg, radius: float) -> bool:
     return (inside and (not leg.stop_at_target or v.speed <= STOPPED_M_S)) or along >= length
 
 
-def step(v: VehicleState, leg: Leg | None, p: Params, dt: float, speed_limit: float | None = None) -> bool:
-    """Advance `v` by `dt` seconds towards `leg`'s target (or brake to a stop when None).
+def step(v: VehicleState, leg: Leg | None, p: Params, dt: float, speed_limit: float | None = None,
+         reverse: bool = False) -> bool:
+    """Advance `v` by `dt` seconds towards `leg`'s target (or brake to a stop when None), tail first if
+    `reverse`.
 
     Returns True when the target is reached during this step.
     """
     accel = p["ATC_ACCEL_MAX"]
+    if leg is not None and reverse != v.backing and v.speed > 0.0:
+        leg = None  # the other way: a stop first (the speed controller's target passes through zero)
     if leg is None:
         v.speed = _approach(v.speed, 0.0, accel * dt)
         v.turn_rate = 0.0
         v.pivoting = False
         _move(v, dt)
         return False
+    v.backing = reverse
     if reached(v, leg, p["WP_RADIUS"]):
         return True
+    if not reverse:
+        return _drive(v, leg, p, dt, speed_limit)
+    # Backing up is driving with the tail as the nose: steer and pivot the way the rover moves.
+    v.heading, v.backing = course(v), False
+    try:
+        return _drive(v, leg, p, dt, speed_limit)
+    finally:
+        v.heading, v.backing = (v.heading + 180.0) % 360.0, True
+
+
+def _drive(v: VehicleState, leg: Leg, p: Params, dt: float, speed_limit: float | None) -> bool:
+    """One step along `leg` nose first (`v.heading` the way it moves)."""
+    accel = p["ATC_ACCEL_MAX"]
     tx, ty = leg.target
     to_target = bearing(tx - v.x, ty - v.y)
     error = wrap180(to_target - v.heading)
@@ -162,7 +188,7 @@ def step(v: VehicleState, leg: Leg | None, p: Params, dt: float, speed_limit: fl
 
 
 def _move(v: VehicleState, dt: float) -> None:
-    r = math.radians(v.heading)
+    r = math.radians(course(v))
     d = v.speed * dt
     v.x += d * math.sin(r)
     v.y += d * math.cos(r)

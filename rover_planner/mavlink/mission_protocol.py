@@ -65,16 +65,49 @@ class TransferReport:
     seconds: float
 
 
-def mission_items(home: GeoPoint, route: list[GeoPoint], ardupilot: bool = True) -> list[MissionItem]:
-    """NAV_WAYPOINT items for `route` (alt relative to home), with ArduPilot's home item 0 first."""
-    items = []
+def mission_items(home: GeoPoint, route: list[GeoPoint], ardupilot: bool = True, backing: list[bool] | None = None,
+                  cusp_hold_s: float = 0.0) -> list[MissionItem]:
+    """NAV_WAYPOINT items for `route` (alt relative to home), with ArduPilot's home item 0 first.
+
+    `backing[i]`: the leg to route[i] is driven backing up. A route that backs up anywhere gets a
+    MAV_CMD_DO_SET_REVERSE (param1 1: reverse, 0: forward) before its first waypoint and before every
+    waypoint whose leg changes gear: ArduPilot runs the do-commands between two waypoints once the first
+    is reached (AP_Mission::advance_current_nav_cmd), and an AUTO entered anew starts forward
+    (Mode::enter's init_reversed_flag), a restarted one does not. The waypoint where the gear changes holds
+    `cusp_hold_s` (param1, whole seconds), so that the vehicle stops on it (ModeAuto::do_nav_wp) before
+    driving the other way.
+    """
+    items: list[MissionItem] = []
     if ardupilot:
         items.append(MissionItem(0, mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_CMD_NAV_WAYPOINT, 1,
                                  round(home.lat * 1e7), round(home.lon * 1e7), home.alt))
-    for p in route:
+    gears = [bool(b) for b in backing] if backing is not None and any(backing) else None
+    for i, p in enumerate(route):
+        if gears is not None and (i == 0 or gears[i] != gears[i - 1]):
+            items.append(MissionItem(len(items), mavlink.MAV_FRAME_MISSION, mavlink.MAV_CMD_DO_SET_REVERSE,
+                                     int(not items), 0, 0, 0.0, float(gears[i])))
+        hold = cusp_hold_s if gears is not None and i + 1 < len(route) and gears[i + 1] != gears[i] else 0.0
         items.append(MissionItem(len(items), mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_NAV_WAYPOINT,
-                                 int(not items), round(p.lat * 1e7), round(p.lon * 1e7), p.alt))
+                                 int(not items), round(p.lat * 1e7), round(p.lon * 1e7), p.alt, float(hold)))
     return items
+
+
+def nav_points(items: list[MissionItem], ardupilot: bool = True) -> list[int]:
+    """For each item, the index into the route (0: the start, home's place, ArduPilot's item 0) of the
+    waypoint the vehicle has reached once that item is done: its own for a NAV_WAYPOINT, the one before
+    it for a do-command (run once that one is reached).
+
+    Example:
+        >>> home, a, b = GeoPoint(52.0, 4.0, 0.0), GeoPoint(52.0001, 4.0), GeoPoint(52.0, 4.0)
+        >>> nav_points(mission_items(home, [a, b], backing=[False, True], cusp_hold_s=1.0))
+        [0, 0, 1, 1, 2]
+    """
+    out, last = [], 0
+    for i, item in enumerate(items):
+        if item.command == mavlink.MAV_CMD_NAV_WAYPOINT and (i > 0 or not ardupilot):
+            last += 1
+        out.append(last)
+    return out
 
 
 def result_name(result: int) -> str:

@@ -136,6 +136,12 @@ class _Reader:
             raise self.fail(key, f"must be one of {', '.join(choices)}")
         return value
 
+    def flag(self, key: str, default: bool) -> bool:
+        value = self.data.get(key, default)
+        if not isinstance(value, bool):
+            raise self.fail(key, "must be true or false")
+        return value
+
     def sub(self, key: str, allowed: set[str]) -> _Reader:
         return _Reader(self.source, self.data.get(key, {}), self.at(key), allowed)
 
@@ -256,7 +262,7 @@ def _cell(r: _Reader, key: str, value: Any, grid: GridMap) -> Cell:
 _TOP_FIELDS = {"name", "description", "origin", "map", "world", "start", "start_heading", "goal", "goals",
                "planner", "vehicle", "vehicles"}
 _VEHICLE_FIELDS = {"radius_m", "speed_m_s", "accel_m_s2", "pivot_rate_deg_s", "pivot_angle_deg", "pivot_delay_s",
-                   "wp_radius_m", "tracking_m", "overshoot_m", "steering", "turn_radius_m"}
+                   "wp_radius_m", "tracking_m", "overshoot_m", "steering", "turn_radius_m", "reverse"}
 _FLEET_FIELDS = {"name", "sysid", "start", "start_heading", "goal", "goals", "vehicle"}
 
 
@@ -275,6 +281,7 @@ def _vehicle(v: _Reader, base: VehicleSettings) -> VehicleSettings:
         overshoot_m=None if overshoot == "auto" else v.number("overshoot_m", overshoot, lo=0.0),
         steering=v.text("steering", base.steering, choices=STEERINGS),
         turn_radius_m=v.number("turn_radius_m", base.turn_radius_m, positive=True),
+        reverse=v.flag("reverse", base.reverse),
     )
 
 

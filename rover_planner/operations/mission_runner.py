@@ -38,7 +38,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from rover_planner.common.errors import LinkError, LinkLostError, MissionTransferError, RoverPlannerError, VehicleError
 from rover_planner.mavlink.lockstep import link_clock, recv
-from rover_planner.mavlink.mission_protocol import TIMEOUT_S, MissionClient, mission_items
+from rover_planner.mavlink.mission_protocol import TIMEOUT_S, MissionClient, mission_items, nav_points
 from rover_planner.mavlink.param_client import read_params
 from rover_planner.mavlink.vehicle_commands import ROVER_MODES, Vehicle, command, set_mode
 from rover_planner.mavlink.vehicle_status import arm_when_ready, status_watch, wait_ready
@@ -51,6 +51,7 @@ from rover_planner.planning.obstacle_map import across_edges, cells_hit, obstacl
 from rover_planner.planning.planner import plan_route, plans_for_a_car
 from rover_planner.planning.route import route_metrics
 from rover_planner.planning.settings import PlannerSettings
+from rover_planner.planning.travel_time import CUSP_HOLD_S
 from rover_planner.telemetry.run_log import RunLog
 
 # Range in whole cm, position in 1e-7 deg, the pose carried forward between reports: a few cm.
@@ -78,6 +79,8 @@ STOP_RESEND_S = 0.1
 STOP_RETRIES = 20
 HOLD_RESEND_S = 0.2  # a HOLD on Ctrl-C or an error: resent this often until acknowledged ...
 HOLD_RETRIES = 10  # ... for at most about 2 s
+REST_M_S = 0.1  # a rover this slow has stopped
+REST_WAIT_S = 10.0  # vehicle seconds a run waits, after its last goal, for the rover to stop
 # A rover in AUTO with goals left that has neither moved STALL_MOVE_M nor turned STALL_TURN_DEG for STALL_S
 # (its own time) is pushing against something nobody reported (a real autopilot never reports contact).
 STALL_S = 3.0
@@ -235,20 +238,35 @@ class MissionRun:
                        waypoints=len(marks) - 1, start=list(start), **drive.figures())
         if drive.faults:
             self._notice("route_not_clear", f"{kind} from {start}: {drive.warning()}", **drive.figures())
-        self.route = MissionRoute(cells, marks)
+        self.items = self.mission_items(cells[marks[1:]], plan.backing)
+        # A do-command (a change of gear) stands where the waypoint before it is: item s is at cells[marks[s]].
+        self.route = MissionRoute(cells, marks[nav_points(self.items, self.vehicle.ardupilot)])
         self.current = 1  # the old mission's progress, reported while this one goes up, is not this route's
         self.log.route(cells, cells[marks])
-        self.upload_waypoints(cells[marks[1:]], patience_s=0.0 if replan else self.ready_timeout_s)
+        if plan.reverses:
+            self.log.event("reverse", "info", f"{kind} from {start} backs up: {int(plan.backing.sum())} of "
+                           f"{len(plan.backing)} legs, a MAV_CMD_DO_SET_REVERSE before each change of gear")
+        self.upload_items(patience_s=0.0 if replan else self.ready_timeout_s)
         self.replan_s = [*self.replan_s[1 - UPLOADS_SEEN:], self.clock() - c0]
         self.current = 1
 
-    def upload_waypoints(self, waypoints: np.ndarray, patience_s: float, **figures: Any) -> None:
-        """Upload waypoint cells (after ArduPilot's home, item 0) as the vehicle's mission, counted and logged
-        (`figures`: more for the log's upload event); `patience_s` for a vehicle not ready to take it yet."""
+    def mission_items(self, waypoints: np.ndarray, backing: np.ndarray | None = None) -> list[Any]:
+        """The mission for waypoint cells (after ArduPilot's home, item 0); `backing` per leg, as
+        mission_items says (a car that backs up)."""
         points = cells_to_geo(self.mission.origin, waypoints, self.res)
-        self.items = mission_items(home_point(self.mission), [GeoPoint(p.lat, p.lon, 0.0) for p in points],
-                                   self.vehicle.ardupilot)  # what the vehicle should hold: if the upload is cut
-        report = self.client.upload(self.items, patience_s=patience_s)  # short, recovery sees it does not
+        return mission_items(home_point(self.mission), [GeoPoint(p.lat, p.lon, 0.0) for p in points],
+                             self.vehicle.ardupilot, None if backing is None else backing.tolist(), CUSP_HOLD_S)
+
+    def upload_waypoints(self, waypoints: np.ndarray, patience_s: float, **figures: Any) -> None:
+        """Upload waypoint cells as the vehicle's mission (`mission_items`), as upload_items does."""
+        self.items = self.mission_items(waypoints)
+        self.upload_items(patience_s, **figures)
+
+    def upload_items(self, patience_s: float, **figures: Any) -> None:
+        """Upload `items` (what the vehicle should hold: if the upload is cut short, recovery sees it does not)
+        as the vehicle's mission, counted and logged (`figures`: more for the log's upload event); `patience_s`
+        for a vehicle not ready to take it yet."""
+        report = self.client.upload(self.items, patience_s=patience_s)
         self.summary.uploads += 1
         self.log.event("upload", "info", f"uploaded {report.items} items ({report.retries} retries) in "
                        f"{report.seconds:.2f} s", items=report.items, retries=report.retries, seconds=report.seconds,
@@ -307,6 +325,7 @@ class MissionRun:
         if not self.follow(self.timeout_s):
             raise LinkLostError(f"the mission did not finish within {self.timeout_s:g} s")
         self.finish(wall0)
+        self.come_to_rest()
         self.show(self._status() + "\n")
         return self.summary
 
@@ -318,6 +337,15 @@ class MissionRun:
         self.summary.turns = route_metrics(np.array([self.mission.start, *self.summary.waypoints_reached]),
                                            self.res, 0.0, self.set_off_heading).turns \
             if self.summary.waypoints_reached else 0
+
+    def come_to_rest(self) -> None:
+        """After the last goal the vehicle may still be rolling (it counts a waypoint passed at speed as
+        reached): follow it, clearance and collisions still counted, until it has stopped, REST_WAIT_S of its
+        time at most, so that the next mission starts from where it stands and nothing it hits goes unsaid."""
+        sim0, wall0 = self.sim_time_s, time.monotonic()
+        while math.hypot(*self.velocity) > REST_M_S and self.sim_time_s - sim0 < REST_WAIT_S and \
+                time.monotonic() - wall0 < REST_WAIT_S + self.link_timeout_s and self.alive():
+            self.conn.recv_match(blocking=True, timeout=0.1)  # observed by the message hook
 
     def follow(self, timeout_s: float, vehicle_s: float | None = None) -> bool:
         """Follow the rover, replanning as it goes, until the last goal (True) or `timeout_s` wall seconds or
@@ -802,9 +830,12 @@ class MissionRun:
     def _passed(self, msg: Any) -> None:
         """A lost MISSION_ITEM_REACHED must not lose a goal: the vehicle's MISSION_CURRENT past a goal's
         item (or its mission complete), with the rover within WP_RADIUS of it, counts as reaching it."""
-        if self.route is None or not self.goals or getattr(msg, "total", 0) != len(self.route.marks) - 1:
-            return  # another mission's progress (or a vehicle that does not say how many items it holds)
         complete = getattr(msg, "mission_state", 0) == mavlink.MISSION_STATE_COMPLETE
+        if self.route is None or not self.goals or getattr(msg, "total", 0) != len(self.route.marks) - 1:
+            # Another mission's progress (or a vehicle that does not say how many items it holds); complete,
+            # it holds the rover still in AUTO (the last run's, while this one's first route goes up).
+            self.complete = self.complete or complete
+            return
         self.complete = complete
         last = len(self.route.marks) - 1 if complete else min(msg.seq - 1, len(self.route.marks) - 1)
         radius = self.mission.vehicle.acceptance_radius_m(self.res)

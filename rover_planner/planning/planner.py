@@ -27,6 +27,8 @@ from rover_planner.planning.car_lattice import (
     car_primitives,
     lattice_metrics,
     primitive_ends,
+    reversed_legs,
+    reversing_primitives,
     route_marks,
 )
 from rover_planner.planning.driven_route import DrivableMarks, DriveModel, drivable_marks
@@ -37,7 +39,7 @@ from rover_planner.planning.paper_astar import paper_astar
 from rover_planner.planning.route import RouteMetrics, move_bearings, route_metrics, turning_point_indices
 from rover_planner.planning.search_core import SearchLimits, free_region_size
 from rover_planner.planning.settings import PlannerSettings, VehicleSettings
-from rover_planner.planning.travel_time import predict_arrivals
+from rover_planner.planning.travel_time import CUSP_HOLD_S, predict_arrivals
 from rover_planner.planning.turn_cost import CORNER_TIE_S, PivotModel, TurnCosts, auto_turn_cost_m
 
 
@@ -55,8 +57,14 @@ class RoutePlan:
     drive: DrivableMarks
     cost: str = "time"
     arrivals_s: np.ndarray = field(default_factory=lambda: np.zeros(0))  # predicted, per waypoint (travel_time.py)
-    primitives: np.ndarray | None = None  # a car route's moves (car_lattice.py, `car_primitives`); None: grid cells
+    primitives: np.ndarray | None = None  # a car route's moves (car_lattice.py, `car_table`); None: grid cells
     heuristic: str = ""
+    backing: np.ndarray | None = None  # per leg (waypoint i to i + 1): driven backing up; None: no leg is
+
+    @property
+    def reverses(self) -> bool:
+        """Whether the vehicle backs up anywhere on the route."""
+        return self.backing is not None and bool(self.backing.any())
 
     @property
     def marks(self) -> np.ndarray:
@@ -114,6 +122,19 @@ def car_change_cost(settings: PlannerSettings, vehicle: VehicleSettings, resolut
     if settings.cost == "time":
         return CORNER_TIE_S * vehicle.speed_m_s / resolution
     return resolve_turn_cost_m(settings, vehicle) / resolution / 2.0
+
+
+def car_table(vehicle: VehicleSettings, resolution: float) -> tuple[Primitive, ...]:
+    """The car lattice's moves for `vehicle`: backing up too if it may (`vehicle.reverse`); a forward route
+    indexes either table alike."""
+    radius = vehicle.turn_radius_m / resolution
+    return reversing_primitives(radius) if vehicle.reverse else car_primitives(radius)
+
+
+def car_cusp_cost(vehicle: VehicleSettings, resolution: float) -> float:
+    """What a change of gear costs a car, in cells of driving at cruise speed: braking to a stop and
+    accelerating again lose speed / accel seconds against driving on, and it holds CUSP_HOLD_S there."""
+    return (vehicle.speed_m_s / vehicle.accel_m_s2 + CUSP_HOLD_S) * vehicle.speed_m_s / resolution
 
 
 def turn_costs(settings: PlannerSettings, vehicle: VehicleSettings, resolution: float) -> TurnCosts:
@@ -200,7 +221,7 @@ def plan_route(
     limits = SearchLimits(settings.max_planning_time_s, settings.max_expansions)
     model = DriveModel.of(vehicle, grid.resolution)
     margin = planning_margin(grid, settings, vehicle)
-    table = car_primitives(vehicle.turn_radius_m / grid.resolution) if plans_for_a_car(settings, vehicle) else ()
+    table = car_table(vehicle, grid.resolution) if plans_for_a_car(settings, vehicle) else ()
     route, prims, expanded, heuristic = _search(blocked, margin, grid, start, goals, start_heading, settings, vehicle,
                                                 turns, turn_cells, limits)
     drive = _drivable(route, prims, table, goals, grid, model, start_m)
@@ -238,8 +259,10 @@ def plan_route(
     points = (route[drive.marks] + 0.5) * grid.resolution
     if start_m is not None:
         points[0] = start_m
-    arrivals = predict_arrivals(points, start_heading, pivot_model(vehicle))
-    return RoutePlan(route, metrics, expanded, turn_cost_m, drive, settings.cost, arrivals, prims, heuristic)
+    backing = reversed_legs(drive.marks, prims, table) if prims is not None else None
+    arrivals = predict_arrivals(points, start_heading, pivot_model(vehicle), backing)
+    return RoutePlan(route, metrics, expanded, turn_cost_m, drive, settings.cost, arrivals, prims, heuristic,
+                     backing if backing is not None and backing.any() else None)
 
 
 def _search(
@@ -263,14 +286,23 @@ def _search(
     diagonal = settings.connectivity == 8 or car
     try:
         if car:
-            lattice = CarLattice(blocked, vehicle.turn_radius_m / grid.resolution,
-                                 car_change_cost(settings, vehicle, grid.resolution), cell_cost=margin)
-            tour, reached = lattice.plan_tour(start, goals, start_heading, limits)
+            # Forward only first: a car backs up only where the map leaves no other way (a dead end it
+            # cannot turn round in); then the lattice that reverses is searched.
+            radius = vehicle.turn_radius_m / grid.resolution
+            change = car_change_cost(settings, vehicle, grid.resolution)
+            forward = CarLattice(blocked, radius, change, cell_cost=margin)
+            tour, reached = forward.plan_tour(start, goals, start_heading, limits)
+            if tour is None and vehicle.reverse:
+                backing = CarLattice(blocked, radius, change, cell_cost=margin,
+                                     cusp_cost=car_cusp_cost(vehicle, grid.resolution))
+                tour, reached = backing.plan_tour(start, goals, start_heading, limits)
             if tour is None:
                 here, goal = _legs(start, goals)[reached]
+                how = "even backing up" if vehicle.reverse else "forward (vehicle.reverse is false)"
                 raise NoRouteError(_unreachable_reason(blocked, here, goal, diagonal) or
                                    f"no route a car turning no tighter than {vehicle.turn_radius_m:g} m "
-                                   f"(vehicle.turn_radius_m) can drive from {_place(here)} to goal {_place(goal)}")
+                                   f"(vehicle.turn_radius_m) can drive from {_place(here)} to goal {_place(goal)}, "
+                                   f"{how}")
             return tour.cells, tour.primitives, tour.expanded, tour.heuristic
         if settings.algorithm == "amended":
             planner = AmendedAStar(blocked, settings.connectivity, turns, settings.heuristic, cell_cost=margin)

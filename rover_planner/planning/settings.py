@@ -85,6 +85,9 @@ class VehicleSettings:
             least `turn_radius_m` and no turning on the spot, while `astar` and `paper` still plan pivot
             turns (plan and run warn). run and serve read it from the vehicle's SERVOn_FUNCTIONs.
         turn_radius_m (float, 0.9): the tightest circle an Ackermann vehicle drives (TURN_RADIUS).
+        reverse (bool, True): an Ackermann vehicle may back up where driving forward finds no route (a
+            dead end it cannot turn round in): the mission then says MAV_CMD_DO_SET_REVERSE before each
+            stretch driven backward, and the vehicle stops CUSP_HOLD_S at each change of gear.
     """
 
     radius_m: float = 0.0
@@ -98,6 +101,7 @@ class VehicleSettings:
     overshoot_m: float | None = 0.0
     steering: str = "skid"
     turn_radius_m: float = 0.9
+    reverse: bool = True
 
     def stop_overshoot_m(self) -> float:
         """`overshoot_m`, or its default for `speed_m_s`."""

@@ -6,7 +6,9 @@ to WP_SPEED and brakes at the same rate (ArduPilot's ATC_DECEL_MAX 0) to arrive 
 where it must stop: before a heading change above WP_PIVOT_ANGLE, where it then waits
 WP_PIVOT_DELAY and rotates at WP_PIVOT_RATE, and at the last waypoint. A gentler corner
 is driven through at the speed the rover has there. A leg too short to reach cruise speed
-is a triangle of the two ramps. With a start heading, a pivot onto the first leg counts.
+is a triangle of the two ramps. With a start heading, a pivot onto the first leg counts. A car
+that backs up faces away from the way it drives on those legs; where it changes gear it arrives
+stopped and waits CUSP_HOLD_S (the hold time its mission gives that waypoint).
 
 Example:
     >>> from rover_planner.planning.turn_cost import PivotModel
@@ -26,6 +28,10 @@ from numba import njit
 
 from rover_planner.planning.moves import angle_between
 from rover_planner.planning.turn_cost import PivotModel
+
+# Seconds a car waits where it changes gear: NAV_WAYPOINT's hold time (whole seconds in ArduPilot's
+# storage), which also makes ArduPilot stop there instead of cornering through (ModeAuto::do_nav_wp).
+CUSP_HOLD_S = 1.0
 
 
 @njit(cache=True)
@@ -49,19 +55,24 @@ def leg_time_s(length: float, v0: float, v1: float, cruise: float, accel: float)
     return up + down + max(length - ramps, 0.0) / top, v1
 
 
-def predict_arrivals(points_m: np.ndarray, start_heading: float | None, model: PivotModel) -> np.ndarray:
+def predict_arrivals(points_m: np.ndarray, start_heading: float | None, model: PivotModel,
+                     backing: np.ndarray | None = None) -> np.ndarray:
     """Seconds from the start until the vehicle reaches each of `points_m` ((N, 2) metres east and north;
-    the first is where it starts, stopped)."""
+    the first is where it starts, stopped); `backing[i]`: leg i (to point i + 1) is driven backing up."""
     points = np.asarray(points_m, dtype=float).reshape(-1, 2)
     arrivals = np.zeros(len(points))
     if len(points) < 2:
         return arrivals
     d = np.diff(points, axis=0)
     lengths = np.hypot(d[:, 0], d[:, 1])
-    bearings = np.degrees(np.arctan2(d[:, 0], d[:, 1])) % 360.0
+    back = np.zeros(len(d), dtype=bool) if backing is None else np.asarray(backing, dtype=bool)
+    bearings = (np.degrees(np.arctan2(d[:, 0], d[:, 1])) + 180.0 * back) % 360.0  # where the vehicle faces
     turns = angle_between(bearings[:-1], bearings[1:])
-    stops = np.append(model.pivots(turns), True)  # stopped at the end of leg i?
-    pauses = np.append(np.where(stops[:-1], model.pivot_delay_s + turns / model.pivot_rate_deg_s, 0.0), 0.0)
+    pivots = model.pivots(turns)
+    cusps = back[:-1] != back[1:]
+    stops = np.append(pivots | cusps, True)  # stopped at the end of leg i?
+    pauses = np.append(np.where(pivots, model.pivot_delay_s + turns / model.pivot_rate_deg_s, 0.0)
+                       + CUSP_HOLD_S * cusps, 0.0)
     t0 = 0.0 if start_heading is None else float(model.start_s(angle_between(start_heading, bearings[0])))
     arrivals[1:] = _drive(lengths, stops, pauses, t0, model.speed_m_s, model.accel_m_s2)
     return arrivals

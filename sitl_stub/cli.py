@@ -79,8 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulated seconds in INITIALISING before HOLD (default 2; 0: none)")
     p.add_argument("--ready-s", type=_number(0.0, 3600.0), default=5.0, metavar="S",
                    help="simulated seconds until GPS fix, EKF origin and home; arming waits (default 5; 0: none)")
-    p.add_argument("--frame", choices=("skid", "ackermann"), default="skid",
-                   help="skid: pivots on the spot (default); ackermann: steers, turns no tighter than TURN_RADIUS")
+    p.add_argument("--frame", choices=("skid", "ackermann"),
+                   help="skid: pivots on the spot; ackermann: steers, turns no tighter than TURN_RADIUS (default: "
+                        "the mission's vehicle.steering, TURN_RADIUS its turn_radius_m)")
     p.add_argument("--report-collisions", action="store_true",
                    help="on a collision send STATUSTEXT 'collision at x,y' and HOLD (default: silent, as a real "
                         "autopilot knows nothing of it)")

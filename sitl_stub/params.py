@@ -63,8 +63,10 @@ class Params:
         return cls({name: spec[0] for name, spec in DEFAULTS.items()})
 
     @classmethod
-    def for_mission(cls, mission: Mission, sysid: int, frame: str = "skid") -> Params:
-        """Defaults overridden by the mission's vehicle settings (which name the same things)."""
+    def for_mission(cls, mission: Mission, sysid: int, frame: str | None = None) -> Params:
+        """Defaults overridden by the mission's vehicle settings (which name the same things); the frame
+        `frame`, or the mission's `vehicle.steering`."""
+        frame = frame or mission.vehicle.steering
         p = cls.defaults()
         v = mission.vehicle
         p.values.update(
@@ -72,7 +74,7 @@ class Params:
             WP_PIVOT_RATE=v.pivot_rate_deg_s, WP_PIVOT_ANGLE=v.pivot_angle_deg, WP_PIVOT_DELAY=v.pivot_delay_s,
             WP_RADIUS=v.acceptance_radius_m(mission.grid.resolution),
             SIM_FOOTPRINT=v.radius_m, SYSID_THISMAV=float(sysid),
-            SERVO1_FUNCTION=FRAMES[frame][0], SERVO3_FUNCTION=FRAMES[frame][1],
+            SERVO1_FUNCTION=FRAMES[frame][0], SERVO3_FUNCTION=FRAMES[frame][1], TURN_RADIUS=v.turn_radius_m,
         )
         return p
 

@@ -84,7 +84,7 @@ class Simulator:
 
     def __init__(self, mission: Mission, link: Link, *, sysid: int = 1, speedup: float = 1.0,
                  gcs_sysids: frozenset[int] | None = None, lockstep: bool = False, boot_s: float = BOOT_S,
-                 ready_s: float = READY_S, frame: str = "skid", report_collisions: bool = False) -> None:
+                 ready_s: float = READY_S, frame: str | None = None, report_collisions: bool = False) -> None:
         self.boot_s = boot_s
         self.ready_s = max(ready_s, boot_s)  # the EKF cannot be ready before the autopilot has booted
         self.report_collisions = report_collisions

@@ -191,7 +191,7 @@ def load(sim: Simulator, items: list[tuple[int, float, float, float, float]]) ->
     sim.missions.handle(mavlink.MAVLink_mission_item_int_message(1, 1, 0, 0, 16, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0), GCS)
     for seq, (cmd, p1, p2, e, n) in enumerate(items, start=1):
         p = enu_to_geo(sim.origin, e, n)
-        frame = mavlink.MAV_FRAME_MISSION if cmd == 178 else mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+        frame = mavlink.MAV_FRAME_MISSION if cmd in (178, 194) else mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
         sim.missions.handle(mavlink.MAVLink_mission_item_int_message(
             1, 1, seq, frame, cmd, 0, 1, p1, p2, 0, 0, round(p.lat * 1e7), round(p.lon * 1e7), 0.0, 0), GCS)
     assert sim.missions.count == len(items) + 1

@@ -4,6 +4,7 @@ warehouse planned and driven for a car (the stub's Ackermann frame)."""
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import re
 import subprocess
@@ -16,6 +17,9 @@ from conftest import MISSIONS
 from dijkstra_oracle import oracle_lattice_tour_cost
 from hypothesis import given
 from hypothesis import strategies as st
+from mcap.reader import make_reader
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from sitl_harness import simulator_thread
 
 from rover_planner.mission.schema import load_mission
 from rover_planner.operations.sitl_process import free_udp_port
@@ -260,6 +264,39 @@ def test_simulated_car_drives_the_warehouse_clear(tmp_path):
     summary = r.stdout.strip().splitlines()[-1]
     assert summary.startswith("goal reached") and re.search(r" 0 collisions, 0 clearance violations", summary), \
         summary
+
+
+def test_simulated_car_runs_the_warehouse_twice_backing_out_where_it_cannot_turn(tmp_path):
+    # The first run ends at the start cell facing the south wall, too near it to turn: the second backs out
+    # (MAV_CMD_DO_SET_REVERSE in its mission; the stub drives tail first only when told so, as ArduPilot does)
+    # and drives its route again; the run waits for the rover to stop after its last goal.
+    mission = load_mission(MISSIONS / "warehouse.yaml")
+    with simulator_thread(mission, lockstep=True, frame="ackermann") as sim:
+        url = f"udpout:127.0.0.1:{sim.link.address[1]}"
+        runs = [subprocess.run([sys.executable, "-m", "rover_planner", "run", str(MISSIONS / "warehouse.yaml"),
+                                "--connect", url, "--lockstep", "--log", str(tmp_path / f"run{i}.mcap")],
+                               capture_output=True, text=True, timeout=400, cwd=tmp_path) for i in (1, 2)]
+        stopped = sim.vehicle.speed
+    for r in runs:
+        assert r.returncode == 0, r.stderr[-2000:]
+        summary = r.stdout.strip().splitlines()[-1]
+        assert summary.startswith("goal reached") and " 0 collisions, 0 clearance violations" in summary, summary
+    assert "backs up" not in runs[0].stdout
+    assert re.search(r"plan from \(\d+, \d+\) backs up \(no way forward\): \d+ of \d+ legs", runs[1].stdout)
+    assert stopped < 0.1
+    # What reached the vehicle: a DO_SET_REVERSE 1 at item 1, and the rover moving against its heading then.
+    reverse_items, backed = [], 0
+    with open(tmp_path / "run2.mcap", "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(topics=["/mavlink/MISSION_ITEM_INT",
+                                                                         "/mavlink/GLOBAL_POSITION_INT"]):
+            d = json.loads(message.data)
+            if channel.topic.endswith("MISSION_ITEM_INT") and d["command"] == mavlink.MAV_CMD_DO_SET_REVERSE:
+                reverse_items.append((d["seq"], d["param1"]))
+            elif channel.topic.endswith("GLOBAL_POSITION_INT") and math.hypot(d["vx"], d["vy"]) > 20:  # cm/s
+                moving = math.degrees(math.atan2(d["vy"], d["vx"])) % 360.0
+                backed += angle_between(moving, d["hdg"] / 100.0) > 150.0
+    assert reverse_items[:2] == [(1, 1.0), (3, 0.0)]
+    assert backed >= 5
 
 
 def test_plan_says_what_it_planned_for_a_car(tmp_path):

@@ -53,6 +53,7 @@ CASES = [
     (_with(vehicle="{overshoot_m: lots}"), "vehicle.overshoot_m", "number"),
     (_with(vehicle="{steering: tank}"), "vehicle.steering", "must be one of skid, ackermann"),
     (_with(vehicle="{steering: ackermann, turn_radius_m: 0}"), "vehicle.turn_radius_m", "must be > 0"),
+    (_with(vehicle="{reverse: sometimes}"), "vehicle.reverse", "must be true or false"),
     (_with(planner="{heuristic: manhattan, connectivity: 8}"), "planner.heuristic", "over-estimates"),
     (_with(planner="{max_expansions: 5e7}"), "planner.max_expansions", "write 50000000"),
     (_with(map="{size: [true, 10], resolution: 1}"), "map.size", "[width, height]"),
@@ -115,16 +116,25 @@ def test_cli_enclosed_goal_exit_3(tmp_path: Path) -> None:
     assert "goal (7,6) is enclosed" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_cli_car_with_no_room_to_turn_exit_3(tmp_path: Path) -> None:
-    path = tmp_path / "m.yaml"
+def test_cli_car_with_no_room_to_turn_backs_up_or_exits_3(tmp_path: Path) -> None:
     # A lane one cell wide, the car facing away from the goal behind it: open, but too tight to turn round in.
-    path.write_text(_with(map="{size: [10, 3], resolution: 1.0, obstacles: [{rect: [[0, 0], [9, 0]]}, "
-                              "{rect: [[0, 2], [9, 2]]}]}", start="[5, 1]", goal="[2, 1]", start_heading="90",
-                          vehicle="{steering: ackermann, turn_radius_m: 0.9}"))
+    lane = dict(map="{size: [10, 3], resolution: 1.0, obstacles: [{rect: [[0, 0], [9, 0]]}, {rect: [[0, 2], [9, 2]]}]}",
+                start="[5, 1]", goal="[2, 1]", start_heading="90")
+    path = tmp_path / "m.yaml"
+    path.write_text(_with(**lane, vehicle="{steering: ackermann, turn_radius_m: 0.9}"))
+    r = _cli("plan", str(path))
+    assert r.returncode == 0, r.stderr
+    assert "backs up where it cannot turn round: 1 of 1 legs (MAV_CMD_DO_SET_REVERSE in the mission uploaded)" \
+        in r.stdout and r.stdout.rstrip().endswith("backing up")
+    out = tmp_path / "m.waypoints"
+    r = _cli("plan", str(path), "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert [row.split("\t")[3:5] for row in out.read_text().splitlines()[2:3]] == [["194", "1.000000"]]
+    path.write_text(_with(**lane, vehicle="{steering: ackermann, turn_radius_m: 0.9, reverse: false}"))
     r = _cli("plan", str(path))
     assert r.returncode == 3, r.stderr
     assert "no route a car turning no tighter than 0.9 m (vehicle.turn_radius_m) can drive from (5,1) to goal " \
-           "(2,1)" in r.stderr and "Traceback" not in r.stderr
+           "(2,1), forward (vehicle.reverse is false)" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_cli_planning_limit_exit_3(tmp_path: Path) -> None:

@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl_harness import NO_BOOT, command, download, load, run_until, running_stub, upload, wait_for, wall_mission
 
@@ -259,6 +261,48 @@ def test_ackermann_cannot_pivot_and_turns_no_tighter_than_turn_radius():
             # curvature at most 1 / TURN_RADIUS: no turning on the spot
             assert abs(math.radians(v.turn_rate)) <= v.speed / radius + 1e-9
         assert sim.mission_complete and v.pivot_time == 0.0 and sim.reached == [1, 2, 3]
+    finally:
+        link.close()
+
+
+@pytest.mark.parametrize("frame", ["skid", "ackermann"])
+def test_do_set_reverse_backs_up_after_the_waypoint_before_it_stopping_there_first(frame):
+    # East to a waypoint that holds 1 s, DO_SET_REVERSE 1, back west to another: ArduPilot runs the do-command
+    # once the first is reached, stops on a waypoint with a hold time, and drives tail first, its tail aimed
+    # at the waypoint (no pivot, no turn: the rover faces east all the way back).
+    sim, link = _sim(frame=frame)
+    try:
+        load(sim, [(16, 1, 0, 8.0, 5.25), (194, 1, 0, 0.0, 0.0), (16, 0, 0, 4.0, 5.25)])
+        sim.arm(True, False)
+        sim.set_mode(AUTO)
+        v, speed_at_cusp, reversed_early = sim.vehicle, None, False
+        while not sim.mission_complete and sim.t < 60:
+            sim.step(1.0 / RATE_HZ)
+            if sim.reached == [1] and speed_at_cusp is None:
+                speed_at_cusp = v.speed
+            reversed_early |= sim.reversed and not sim.reached
+        assert sim.mission_complete and sim.reached == [1, 3] and not reversed_early  # (nav items only)
+        assert speed_at_cusp is not None and speed_at_cusp <= 0.1  # stopped on it (the hold)
+        assert abs(v.x - 4.0) < 0.5 and abs((v.heading - 90.0 + 180.0) % 360.0 - 180.0) < 5.0 and v.pivot_time == 0.0
+        # Entering a mode resets the gear (Mode::enter); set to item 2 while not running, the do-command there is
+        # loaded and run when AUTO resumes the mission (AP_Mission::set_current_cmd, resume).
+        sim.set_mode(HOLD)
+        assert not sim.reversed
+        sim._set_current_cmd(2)
+        sim.set_mode(AUTO)
+        run_until(sim, lambda: sim.reversed, limit_s=sim.t + 5)
+    finally:
+        link.close()
+
+
+def test_the_frame_is_the_missions_unless_told():
+    mission = wall_mission()
+    car = replace(mission, vehicle=replace(mission.vehicle, steering="ackermann", turn_radius_m=1.5))
+    link = Link("udpin:127.0.0.1:0")
+    try:
+        sim = Simulator(car, link, speedup=float("inf"), **NO_BOOT)
+        assert (sim.params["SERVO1_FUNCTION"], sim.params["TURN_RADIUS"]) == (26.0, 1.5)
+        assert Simulator(car, link, speedup=float("inf"), frame="skid", **NO_BOOT).params.skid_steering
     finally:
         link.close()
 

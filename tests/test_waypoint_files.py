@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from pymavlink import mavutil, mavwp
 
 from rover_planner.common.errors import InputError, WaypointFileError
+from rover_planner.mavlink.mission_protocol import mission_items
 from rover_planner.mission.geo import GeoPoint
 from rover_planner.mission.waypoint_files import (
     WaypointMission,
@@ -24,6 +25,7 @@ from rover_planner.mission.waypoint_files import (
     write_waypoint_file,
     write_wpl,
 )
+from rover_planner.planning.travel_time import CUSP_HOLD_S
 
 MISSION = WaypointMission(
     home=GeoPoint(52.1234567, 4.7654321, 3.5),
@@ -94,6 +96,46 @@ def test_plan_round_trip_random(tmp_path: Path, mission: WaypointMission) -> Non
     path = tmp_path / "random.plan"
     write_plan(path, mission)
     assert_close(read_plan(path), mission, deg=0.0, metres=0.0)  # JSON keeps every double bit
+
+
+BACKING = WaypointMission(MISSION.home, MISSION.waypoints, backing=[True, False, True])
+
+
+@pytest.mark.parametrize("name", ["car.waypoints", "car.plan"])
+def test_a_route_that_backs_up_round_trips_as_the_items_uploaded(tmp_path: Path, name: str) -> None:
+    # A car backing out, driving on, backing into the last: DO_SET_REVERSE before each stretch in one gear,
+    # the waypoints where the gear changes held (mission/reversing.py), the same items `upload` sends.
+    path = tmp_path / name
+    write_waypoint_file(path, BACKING)
+    assert read_waypoint_file(path) == BACKING
+    sent = mission_items(BACKING.home, BACKING.waypoints, True, BACKING.backing, CUSP_HOLD_S)
+    if name.endswith(".waypoints"):
+        loader = mavwp.MAVWPLoader()
+        assert loader.load(str(path)) == len(sent)  # pymavlink (MAVProxy's `wp load`) reads them all
+        written = [(w.command, w.frame, w.param1) for w in (loader.wp(i) for i in range(len(sent)))]
+    else:
+        items = json.loads(path.read_text())["mission"]["items"]
+        written = [(mavutil.mavlink.MAV_CMD_NAV_WAYPOINT, 0, 0.0)] + [(i["command"], i["frame"], i["params"][0])
+                                                                      for i in items]
+        assert [i["doJumpId"] for i in items] == list(range(1, len(sent)))
+    frames = {mavutil.mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: 3}  # the files' frame 3 is that frame's wire twin
+    assert written == [(i.command, frames.get(i.frame, i.frame), i.param1) for i in sent]
+    assert [(i.command, i.param1) for i in sent[1:]] == [(194, 1.0), (16, 1.0), (194, 0.0), (16, 1.0), (194, 1.0),
+                                                        (16, 0.0)]
+
+
+def test_a_do_set_reverse_row_must_say_0_or_1(tmp_path: Path) -> None:
+    path = tmp_path / "bad.waypoints"
+    write_wpl(path, BACKING)
+    rows = path.read_text().splitlines()
+    cells = rows[2].split("\t")
+    assert cells[3] == "194"
+    cells[4] = "2.000000"
+    path.write_text("\n".join([*rows[:2], "\t".join(cells), *rows[3:]]) + "\n")
+    with pytest.raises(WaypointFileError) as e:
+        read_wpl(path)
+    assert (e.value.field, e.value.value) == ("line 3 PARAM1", 2.0)
+    assert "MAV_CMD_DO_SET_REVERSE takes 0 (forward) or 1 (reverse)" in str(e.value)
 
 
 def test_mission_with_no_waypoints_round_trips(tmp_path: Path) -> None:

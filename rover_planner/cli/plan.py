@@ -49,7 +49,8 @@ def plan_json(mission: Mission, plan: Plan) -> dict:
                      f"{mission.start_heading or 0.0:g}",  # no start heading: any will do
         "goals": [list(g) for g in mission.goals],
         "cells": plan.cells.tolist(),
-        "waypoints": [{"x": w.x, "y": w.y, "lat": w.lat, "lon": w.lon, "eta_s": w.eta_s} for w in plan.waypoints],
+        "waypoints": [{"x": w.x, "y": w.y, "lat": w.lat, "lon": w.lon, "eta_s": w.eta_s, "backing": w.backing}
+                      for w in plan.waypoints],
         "expanded": plan.expanded,
         "heuristic": plan.heuristic,
         "plan_ms": plan.plan_ms,
@@ -82,9 +83,12 @@ def _summary(mission: Mission, plan: Plan, auto: bool) -> str:
     if mission.vehicle.steering == "ackermann" and plan.car_turn_radius_m is None:
         lines.append(f"warning: vehicle.steering is ackermann, but {plan.algorithm} plans pivot turns the vehicle "
                      "cannot make (amended plans for a car)")
+    if any(plan.backing):
+        lines.append(f"backs up where it cannot turn round: {sum(plan.backing)} of {len(plan.backing)} legs "
+                     "(MAV_CMD_DO_SET_REVERSE in the mission uploaded)")
     lines.append("   #  cell          lat            lon              eta s")
     lines += [f"{i:4d}  {f'({w.x},{w.y})':12s}  {w.lat:.8f}  {w.lon:.8f}  {w.eta_s:7.1f}"
-              for i, w in enumerate(plan.waypoints)]
+              + ("  backing up" if w.backing else "") for i, w in enumerate(plan.waypoints)]
     return "\n".join(lines)
 
 
@@ -198,7 +202,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     except PlanningError as e:
         raise type(e)(f"{mission.source}: {e}") from None
     if args.out:
-        route = WaypointMission(home_point(mission), [GeoPoint(w.lat, w.lon, 0.0) for w in plan.waypoints[1:]])
+        route = WaypointMission(home_point(mission), [GeoPoint(w.lat, w.lon, 0.0) for w in plan.waypoints[1:]],
+                                plan.backing if any(plan.backing) else None)
         write_waypoint_file(args.out, route, cruise_speed_m_s=mission.vehicle.speed_m_s)
     if args.png:
         from rover_planner.mission.render import render_png  # matplotlib is slow to import: only when drawing

@@ -33,8 +33,9 @@ def load_one_rover(path: str) -> Mission:
     return one_rover(load_mission(path))
 
 
-def _route_for_upload(path: str) -> tuple[GeoPoint, list[GeoPoint], str, Mission | None]:
-    """Home and route from a mission (planned now) or a waypoint file, what it was, and the mission."""
+def _route_for_upload(path: str) -> tuple[GeoPoint, list[GeoPoint], str, Mission | None, list[bool] | None]:
+    """Home and route from a mission (planned now) or a waypoint file, what it was, the mission, and which legs
+    back up (None: none)."""
     from rover_planner.mission.geo import GeoPoint
     from rover_planner.mission.waypoint_files import read_waypoint_file
 
@@ -45,9 +46,10 @@ def _route_for_upload(path: str) -> tuple[GeoPoint, list[GeoPoint], str, Mission
         prepare_core()
         plan = plan_mission(mission)
         route = [GeoPoint(w.lat, w.lon, 0.0) for w in plan.waypoints[1:]]
-        return home_point(mission), route, f"planned {plan.algorithm}: {plan.metrics.length_m:.1f} m", mission
+        backing = plan.backing if any(plan.backing) else None
+        return home_point(mission), route, f"planned {plan.algorithm}: {plan.metrics.length_m:.1f} m", mission, backing
     wp = read_waypoint_file(path)
-    return wp.home, wp.waypoints, f"read {len(wp.waypoints)} waypoints", None
+    return wp.home, wp.waypoints, f"read {len(wp.waypoints)} waypoints", None, wp.backing
 
 
 def _transfer_progress(done: int, total: int) -> None:
@@ -116,9 +118,10 @@ def cmd_upload(args: argparse.Namespace) -> int:
     from rover_planner.mavlink.vehicle_commands import ROVER_MODES, mission_start
     from rover_planner.mavlink.vehicle_status import arm_when_ready, wait_ready
     from rover_planner.operations.drive import vehicle_link
+    from rover_planner.planning.travel_time import CUSP_HOLD_S
     from rover_planner.telemetry.run_log import RunLog
 
-    home, route, what, mission = _route_for_upload(args.route)
+    home, route, what, mission, backing = _route_for_upload(args.route)
     rec = _open_recorder(args, "upload")
     log = RunLog(rec, mission) if mission is not None else None
     if log is not None:
@@ -130,7 +133,7 @@ def cmd_upload(args: argparse.Namespace) -> int:
         conn, vehicle = vehicle_link(args.connect, args.gcs_sysid, args.wait, rec, _signing_key(args))
         try:
             wait_ready(conn, vehicle, args.ready_timeout, show=print)
-            items = mission_items(home, route, vehicle.ardupilot)
+            items = mission_items(home, route, vehicle.ardupilot, backing, CUSP_HOLD_S)
             client = MissionClient(conn, vehicle.sysid, vehicle.compid, progress=_transfer_progress)
             report = client.upload(items, patience_s=args.ready_timeout)
             client.verify(items)

@@ -26,6 +26,7 @@ from rover_planner.common.errors import MissionTransferError, VehicleError
 from rover_planner.mavlink.lockstep import link_clock, pause, recv
 from rover_planner.mavlink.vehicle_commands import CommandRefused, Vehicle, command, set_mode
 from rover_planner.mission.geo import GeoPoint
+from rover_planner.mission.reversing import gear_changes
 
 TIMEOUT_S = 1.5
 RETRIES = 5  # for MISSION_COUNT and the final ACK, as the protocol recommends
@@ -69,26 +70,22 @@ def mission_items(home: GeoPoint, route: list[GeoPoint], ardupilot: bool = True,
                   cusp_hold_s: float = 0.0) -> list[MissionItem]:
     """NAV_WAYPOINT items for `route` (alt relative to home), with ArduPilot's home item 0 first.
 
-    `backing[i]`: the leg to route[i] is driven backing up. A route that backs up anywhere gets a
-    MAV_CMD_DO_SET_REVERSE (param1 1: reverse, 0: forward) before its first waypoint and before every
-    waypoint whose leg changes gear: ArduPilot runs the do-commands between two waypoints once the first
-    is reached (AP_Mission::advance_current_nav_cmd), and an AUTO entered anew starts forward
-    (Mode::enter's init_reversed_flag), a restarted one does not. The waypoint where the gear changes holds
-    `cusp_hold_s` (param1, whole seconds), so that the vehicle stops on it (ModeAuto::do_nav_wp) before
-    driving the other way.
+    `backing[i]`: the leg to route[i] is driven backing up; a MAV_CMD_DO_SET_REVERSE (param1 1: reverse,
+    0: forward) then goes before each stretch in one gear, and the waypoint where the gear changes holds
+    `cusp_hold_s` (param1), as mission/reversing.py says.
     """
     items: list[MissionItem] = []
     if ardupilot:
         items.append(MissionItem(0, mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_CMD_NAV_WAYPOINT, 1,
                                  round(home.lat * 1e7), round(home.lon * 1e7), home.alt))
-    gears = [bool(b) for b in backing] if backing is not None and any(backing) else None
+    commands, cusps = gear_changes(backing)
     for i, p in enumerate(route):
-        if gears is not None and (i == 0 or gears[i] != gears[i - 1]):
+        if i in commands:
             items.append(MissionItem(len(items), mavlink.MAV_FRAME_MISSION, mavlink.MAV_CMD_DO_SET_REVERSE,
-                                     int(not items), 0, 0, 0.0, float(gears[i])))
-        hold = cusp_hold_s if gears is not None and i + 1 < len(route) and gears[i + 1] != gears[i] else 0.0
+                                     int(not items), 0, 0, 0.0, float(commands[i])))
         items.append(MissionItem(len(items), mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_NAV_WAYPOINT,
-                                 int(not items), round(p.lat * 1e7), round(p.lon * 1e7), p.alt, float(hold)))
+                                 int(not items), round(p.lat * 1e7), round(p.lon * 1e7), p.alt,
+                                 cusp_hold_s if i in cusps else 0.0))
     return items
 
 

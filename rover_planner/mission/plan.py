@@ -28,13 +28,15 @@ from rover_planner.planning.route import RouteMetrics
 @dataclass(frozen=True)
 class Waypoint:
     """A turning point of the route: its cell, where that cell's centre is on Earth, and when the vehicle
-    is predicted to reach it (seconds from the start, travel_time.py)."""
+    is predicted to reach it (seconds from the start, travel_time.py), and whether the leg to it is driven
+    backing up (a car where it cannot turn round)."""
 
     x: int
     y: int
     lat: float
     lon: float
     eta_s: float = 0.0
+    backing: bool = False
 
 
 @dataclass(frozen=True)
@@ -53,6 +55,11 @@ class Plan:
     drive: DrivableMarks  # how the waypoints were chosen for the vehicle, and what faults are left
     car_turn_radius_m: float | None = None  # planned over the car lattice with this turn radius; None: grid cells
     heuristic: str = ""  # what the search used (planning/planner.py RoutePlan.heuristic)
+
+    @property
+    def backing(self) -> list[bool]:
+        """Per waypoint after the start: the leg to it is driven backing up."""
+        return [w.backing for w in self.waypoints[1:]]
 
     @property
     def predicted_travel_s(self) -> float:
@@ -86,8 +93,9 @@ def plan_mission(
     cells, metrics = route.cells, route.metrics
     points = cells[route.marks]
     geo = cells_to_geo(mission.origin, points, mission.grid.resolution)
-    waypoints = [Waypoint(int(x), int(y), p.lat, p.lon, float(t))
-                 for (x, y), p, t in zip(points.tolist(), geo, route.arrivals_s, strict=True)]
+    backing = [False, *(route.backing.tolist() if route.backing is not None else [False] * (len(points) - 1))]
+    waypoints = [Waypoint(int(x), int(y), p.lat, p.lon, float(t), b)
+                 for (x, y), p, t, b in zip(points.tolist(), geo, route.arrivals_s, backing, strict=True)]
     car = mission.vehicle.turn_radius_m if route.primitives is not None else None
     return Plan(settings.algorithm, settings.connectivity, route.turn_cost_m, route.cost, cells, metrics, waypoints,
                 route.expanded, (time.perf_counter() - t0) * 1000.0, route.drive, car, route.heuristic)

@@ -1,7 +1,10 @@
 """Mission waypoint files for ground control stations: QGC WPL 110 text and QGroundControl `.plan` JSON.
 
 Both formats describe the same ArduPilot mission: item 0 is home (absolute altitude),
-followed by one MAV_CMD_NAV_WAYPOINT per route turning point (altitude relative to home).
+followed by one MAV_CMD_NAV_WAYPOINT per route turning point (altitude relative to home). A route
+that backs up (a car where it cannot turn round) also has a MAV_CMD_DO_SET_REVERSE before each
+stretch in one gear and a hold time on each waypoint where the gear changes (mission/reversing.py);
+read back, those give the same route and gears.
 
 QGC WPL 110 (`.waypoints` / `.txt`), as read by pymavlink `MAVWPLoader.load` (what
 MAVProxy `wp load` calls) and QGroundControl `MissionItem::load(QTextStream&)`:
@@ -42,6 +45,8 @@ from typing import Any
 
 from rover_planner.common.errors import WaypointFileError
 from rover_planner.mission.geo import GeoPoint
+from rover_planner.mission.reversing import gear_changes
+from rover_planner.planning.travel_time import CUSP_HOLD_S
 
 __all__ = [
     "WaypointMission",
@@ -60,8 +65,12 @@ PLAN_SUFFIXES = (".plan",)
 
 # MAVLink enum values (common.xml); spelled out so this module does not need pymavlink.
 MAV_FRAME_GLOBAL = 0
+MAV_FRAME_MISSION = 2
 MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
 MAV_CMD_NAV_WAYPOINT = 16
+MAV_CMD_DO_SET_REVERSE = 194
+# A do-command has no position: GCSs write it in the mission frame, some in a global one.
+_DO_FRAMES = (MAV_FRAME_GLOBAL, MAV_FRAME_MISSION, MAV_FRAME_GLOBAL_RELATIVE_ALT)
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_TYPE_GROUND_ROVER = 10
 
@@ -105,6 +114,7 @@ class WaypointMission:
 
     home: GeoPoint  # ArduPilot home (mission item 0)
     waypoints: list[GeoPoint]  # route turning points, alt relative to home
+    backing: list[bool] | None = None  # per waypoint: the leg to it is driven backing up; None: none is
 
 
 # --------------------------------------------------------------------------- dispatch
@@ -189,33 +199,41 @@ def write_wpl(path: str | Path, mission: WaypointMission) -> None:
     _check_mission(source, mission)
     rows = [WPL_HEADER]
     rows.append(_wpl_row(0, current=1, frame=MAV_FRAME_GLOBAL, point=mission.home))
-    for seq, point in enumerate(mission.waypoints, start=1):
-        rows.append(_wpl_row(seq, current=0, frame=MAV_FRAME_GLOBAL_RELATIVE_ALT, point=point))
+    commands, cusps = gear_changes(mission.backing)
+    for i, point in enumerate(mission.waypoints):
+        if i in commands:
+            rows.append(_wpl_row(len(rows) - 1, 0, MAV_FRAME_MISSION, GeoPoint(0.0, 0.0, 0.0),
+                                 MAV_CMD_DO_SET_REVERSE, float(commands[i])))
+        rows.append(_wpl_row(len(rows) - 1, current=0, frame=MAV_FRAME_GLOBAL_RELATIVE_ALT, point=point,
+                             param1=CUSP_HOLD_S if i in cusps else 0.0))
     _write_text(source, "\n".join(rows) + "\n")
 
 
-def _wpl_row(seq: int, current: int, frame: int, point: GeoPoint) -> str:
-    # params 1-4 of NAV_WAYPOINT (hold time, acceptance radius, pass radius, yaw) stay 0 =
-    # "use the vehicle defaults"; the %f width matches what pymavlink writes.
+def _wpl_row(seq: int, current: int, frame: int, point: GeoPoint, command: int = MAV_CMD_NAV_WAYPOINT,
+             param1: float = 0.0) -> str:
+    # params 2-4 of NAV_WAYPOINT (acceptance radius, pass radius, yaw) stay 0 = "use the vehicle
+    # defaults"; param1 is its hold time; the %f width matches what pymavlink writes.
     return (
-        f"{seq}\t{current}\t{frame}\t{MAV_CMD_NAV_WAYPOINT}\t"
-        f"{0.0:f}\t{0.0:f}\t{0.0:f}\t{0.0:f}\t"
+        f"{seq}\t{current}\t{frame}\t{command}\t"
+        f"{param1:f}\t{0.0:f}\t{0.0:f}\t{0.0:f}\t"
         f"{point.lat:.8f}\t{point.lon:.8f}\t{point.alt:.6f}\t1"
     )
 
 
 def read_wpl(path: str | Path) -> WaypointMission:
-    """Read a QGC WPL 110 file whose items are all MAV_CMD_NAV_WAYPOINT.
+    """Read a QGC WPL 110 file whose items are MAV_CMD_NAV_WAYPOINT and MAV_CMD_DO_SET_REVERSE.
 
-    Row 0 must be home (frame 0); every other row a frame-3 waypoint with autocontinue 1.
-    PARAM1..PARAM4 (hold time, radii, yaw) must be numbers but are not kept.
+    Row 0 must be home (frame 0); every other row a frame-3 waypoint with autocontinue 1, or a
+    DO_SET_REVERSE (param1 0 or 1) that sets the gear of the legs after it. A waypoint's PARAM1..PARAM4
+    (hold time, radii, yaw) must be numbers but are not kept (the holds where the gear changes are
+    written again from the gears).
 
     Example:
         >>> import pathlib, tempfile
         >>> p = pathlib.Path(tempfile.mkdtemp()) / "m.waypoints"
         >>> _ = p.write_text("QGC WPL 110\\n0\\t0\\t0\\t16\\t0\\t0\\t0\\t0\\t52.0\\t4.0\\t3.5\\t1\\n")
         >>> read_wpl(p)
-        WaypointMission(home=GeoPoint(lat=52.0, lon=4.0, alt=3.5), waypoints=[])
+        WaypointMission(home=GeoPoint(lat=52.0, lon=4.0, alt=3.5), waypoints=[], backing=None)
     """
     source = str(path)
     lines = _read_text(source).splitlines()
@@ -228,24 +246,50 @@ def read_wpl(path: str | Path) -> WaypointMission:
 
     home: GeoPoint | None = None
     waypoints: list[GeoPoint] = []
+    gears = _Gears()
+    seq = 0
     for lineno, raw in enumerate(lines[1:], start=2):
         text = raw.strip()
         if not text or text.startswith("#"):
             continue  # pymavlink skips these too, so hand-edited MAVProxy files still load
-        point = _parse_wpl_row(source, lineno, text, seq=0 if home is None else len(waypoints) + 1)
-        if home is None:
+        command, param1, point = _parse_wpl_row(source, lineno, text, seq=seq)
+        seq += 1
+        if command == MAV_CMD_DO_SET_REVERSE:
+            gears.set(source, f"line {lineno} PARAM1", param1)
+        elif home is None:
             home = point
         else:
             waypoints.append(point)
+            gears.waypoint()
 
     if home is None:
         raise WaypointFileError(
             source, None, "", "no mission items; row 0 (home) is required after the header"
         )
-    return WaypointMission(home=home, waypoints=waypoints)
+    return WaypointMission(home=home, waypoints=waypoints, backing=gears.backing())
 
 
-def _parse_wpl_row(source: str, lineno: int, text: str, seq: int) -> GeoPoint:
+class _Gears:
+    """The gear each waypoint's leg is driven in, as the DO_SET_REVERSE items before it set it."""
+
+    def __init__(self) -> None:
+        self.reverse = False
+        self.said = False
+        self.legs: list[bool] = []
+
+    def set(self, source: str, where: str, param1: float) -> None:
+        if param1 not in (0.0, 1.0):
+            raise WaypointFileError(source, where, param1, "MAV_CMD_DO_SET_REVERSE takes 0 (forward) or 1 (reverse)")
+        self.reverse, self.said = param1 == 1.0, True
+
+    def waypoint(self) -> None:
+        self.legs.append(self.reverse)
+
+    def backing(self) -> list[bool] | None:
+        return self.legs if self.said and any(self.legs) else None
+
+
+def _parse_wpl_row(source: str, lineno: int, text: str, seq: int) -> tuple[int, float, GeoPoint]:
     where = f"line {lineno}"
     cells = text.split()
     if len(cells) != len(_WPL_COLUMNS):
@@ -288,15 +332,21 @@ def _parse_wpl_row(source: str, lineno: int, text: str, seq: int) -> GeoPoint:
     command = integer("COMMAND")
     # pymavlink treats command 0 on row 0 as Mission Planner's home placeholder for NAV_WAYPOINT.
     home_placeholder = seq == 0 and command == 0
+    frame = integer("COORD_FRAME")
+    if command == MAV_CMD_DO_SET_REVERSE and seq > 0:
+        if frame not in _DO_FRAMES:
+            raise WaypointFileError(source, f"{where} COORD_FRAME", frame,
+                                    f"a do-command must use frame {MAV_FRAME_MISSION} (MAV_FRAME_MISSION)")
+        return command, number("PARAM1"), GeoPoint(0.0, 0.0, 0.0)
     if command != MAV_CMD_NAV_WAYPOINT and not home_placeholder:
         raise WaypointFileError(
             source,
             f"{where} COMMAND",
             command,
-            f"unsupported command; only {MAV_CMD_NAV_WAYPOINT} (MAV_CMD_NAV_WAYPOINT) is supported",
+            f"unsupported command; only {MAV_CMD_NAV_WAYPOINT} (MAV_CMD_NAV_WAYPOINT) and "
+            f"{MAV_CMD_DO_SET_REVERSE} (MAV_CMD_DO_SET_REVERSE) are supported",
         )
 
-    frame = integer("COORD_FRAME")
     if seq == 0 and frame != MAV_FRAME_GLOBAL:
         raise WaypointFileError(
             source,
@@ -325,7 +375,7 @@ def _parse_wpl_row(source: str, lineno: int, text: str, seq: int) -> GeoPoint:
         number(column)
     lat, lon, alt = number("X/LAT"), number("Y/LON"), number("Z/ALT")
     _check_point(source, (f"{where} X/LAT", f"{where} Y/LON", f"{where} Z/ALT"), (lat, lon, alt))
-    return GeoPoint(lat, lon, alt)
+    return command, number("PARAM1"), GeoPoint(lat, lon, alt)
 
 
 # --------------------------------------------------------------------------- QGroundControl .plan
@@ -348,20 +398,25 @@ def write_plan(path: str | Path, mission: WaypointMission, cruise_speed_m_s: flo
             source, "cruise_speed_m_s", cruise_speed_m_s, "must be a positive number of m/s"
         )
 
-    items = [
-        {
+    items: list[dict[str, Any]] = []
+    commands, cusps = gear_changes(mission.backing)
+    for i, p in enumerate(mission.waypoints):
+        if i in commands:
+            # A command without a position: QGC saves no altitude keys for it (SimpleMissionItem::save).
+            items.append({"autoContinue": True, "command": MAV_CMD_DO_SET_REVERSE, "doJumpId": len(items) + 1,
+                          "frame": MAV_FRAME_MISSION, "params": [int(commands[i]), 0, 0, 0, 0, 0, 0],
+                          "type": "SimpleItem"})
+        items.append({
             "AMSLAltAboveTerrain": None,  # QGC writes NaN (unknown terrain) as null
             "Altitude": p.alt,
             "AltitudeMode": _QGC_ALTITUDE_MODE_RELATIVE,
             "autoContinue": True,
             "command": MAV_CMD_NAV_WAYPOINT,
-            "doJumpId": seq,  # QGC saves the sequence number here; home is 0
+            "doJumpId": len(items) + 1,  # QGC saves the sequence number here; home is 0
             "frame": MAV_FRAME_GLOBAL_RELATIVE_ALT,
-            "params": [0, 0, 0, 0, p.lat, p.lon, p.alt],
+            "params": [CUSP_HOLD_S if i in cusps else 0, 0, 0, 0, p.lat, p.lon, p.alt],
             "type": "SimpleItem",
-        }
-        for seq, p in enumerate(mission.waypoints, start=1)
-    ]
+        })
     plan = {
         "fileType": "Plan",
         "geoFence": {"circles": [], "polygons": [], "version": _GEOFENCE_VERSION},
@@ -385,10 +440,12 @@ def write_plan(path: str | Path, mission: WaypointMission, cruise_speed_m_s: flo
 
 
 def read_plan(path: str | Path) -> WaypointMission:
-    """Read a QGroundControl `.plan` file whose mission items are all MAV_CMD_NAV_WAYPOINT.
+    """Read a QGroundControl `.plan` file whose mission items are MAV_CMD_NAV_WAYPOINT and
+    MAV_CMD_DO_SET_REVERSE.
 
     Checks the keys QGC itself requires, then that every item is a frame-3 NAV_WAYPOINT
-    SimpleItem with autoContinue true. params 1-4 must be numbers or null but are not kept.
+    SimpleItem with autoContinue true, or a DO_SET_REVERSE (params[0] 0 or 1) that sets the gear of
+    the legs after it. A waypoint's params 1-4 must be numbers or null but are not kept.
 
     Example:
         >>> import pathlib, tempfile
@@ -443,11 +500,21 @@ def read_plan(path: str | Path) -> WaypointMission:
     items = mission.get("items")
     if not isinstance(items, list):
         raise WaypointFileError(source, "mission.items", _short(items), "must be a list of mission items")
-    waypoints = [_parse_plan_item(source, f"mission.items[{i}]", item) for i, item in enumerate(items)]
-    return WaypointMission(home=home, waypoints=waypoints)
+    waypoints: list[GeoPoint] = []
+    gears = _Gears()
+    for i, item in enumerate(items):
+        where = f"mission.items[{i}]"
+        point = _parse_plan_item(source, where, item)
+        if point is None:
+            gears.set(source, f"{where}.params[0]", _num(source, f"{where}.params[0]", item["params"][0]))
+        else:
+            waypoints.append(point)
+            gears.waypoint()
+    return WaypointMission(home=home, waypoints=waypoints, backing=gears.backing())
 
 
-def _parse_plan_item(source: str, where: str, value: object) -> GeoPoint:
+def _parse_plan_item(source: str, where: str, value: object) -> GeoPoint | None:
+    """A waypoint's position; None for a DO_SET_REVERSE (its params checked to be a list)."""
     item = _obj(source, where, value)
     if item.get("type") != "SimpleItem":
         raise WaypointFileError(
@@ -457,12 +524,21 @@ def _parse_plan_item(source: str, where: str, value: object) -> GeoPoint:
             'only "SimpleItem" is supported (survey, corridor and other complex items are not)',
         )
     command = _integer(source, f"{where}.command", item.get("command"))
+    if command == MAV_CMD_DO_SET_REVERSE:
+        frame = _integer(source, f"{where}.frame", item.get("frame"))
+        if frame not in _DO_FRAMES:
+            raise WaypointFileError(source, f"{where}.frame", frame,
+                                    f"a do-command must use frame {MAV_FRAME_MISSION} (MAV_FRAME_MISSION)")
+        if not (isinstance(item.get("params"), list) and len(item["params"]) == 7):
+            raise WaypointFileError(source, f"{where}.params", _short(item.get("params")), "must be 7 values")
+        return None
     if command != MAV_CMD_NAV_WAYPOINT:
         raise WaypointFileError(
             source,
             f"{where}.command",
             command,
-            f"unsupported command; only {MAV_CMD_NAV_WAYPOINT} (MAV_CMD_NAV_WAYPOINT) is supported",
+            f"unsupported command; only {MAV_CMD_NAV_WAYPOINT} (MAV_CMD_NAV_WAYPOINT) and "
+            f"{MAV_CMD_DO_SET_REVERSE} (MAV_CMD_DO_SET_REVERSE) are supported",
         )
     frame = _integer(source, f"{where}.frame", item.get("frame"))
     if frame != MAV_FRAME_GLOBAL_RELATIVE_ALT:

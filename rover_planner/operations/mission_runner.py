@@ -178,6 +178,7 @@ class MissionRun:
         self.set_off_heading: float | None = mission.start_heading
         self.current = 0
         self.route: MissionRoute | None = None
+        self.backed_into: set[int] = set()  # the route's items whose leg is driven backing up
         self.last_heartbeat = self.clock()
         self.last_beat = -math.inf  # when we last sent our own
         self.positions_heard = self.attitudes_heard = 0
@@ -240,12 +241,17 @@ class MissionRun:
             self._notice("route_not_clear", f"{kind} from {start}: {drive.warning()}", **drive.figures())
         self.items = self.mission_items(cells[marks[1:]], plan.backing)
         # A do-command (a change of gear) stands where the waypoint before it is: item s is at cells[marks[s]].
-        self.route = MissionRoute(cells, marks[nav_points(self.items, self.vehicle.ardupilot)])
+        points = nav_points(self.items, self.vehicle.ardupilot)
+        self.route = MissionRoute(cells, marks[points])
+        self.backed_into = {s for s, j in enumerate(points) if plan.backing is not None and j > 0 and
+                            self.items[s].command == mavlink.MAV_CMD_NAV_WAYPOINT and plan.backing[j - 1]}
         self.current = 1  # the old mission's progress, reported while this one goes up, is not this route's
         self.log.route(cells, cells[marks])
         if plan.reverses:
-            self.log.event("reverse", "info", f"{kind} from {start} backs up: {int(plan.backing.sum())} of "
-                           f"{len(plan.backing)} legs, a MAV_CMD_DO_SET_REVERSE before each change of gear")
+            text = (f"{kind} from {start} backs up (no way forward): {int(plan.backing.sum())} of "
+                    f"{len(plan.backing)} legs, MAV_CMD_DO_SET_REVERSE before each change of gear")
+            self._line(text)
+            self.log.event("reverse", "info", text)
         self.upload_items(patience_s=0.0 if replan else self.ready_timeout_s)
         self.replan_s = [*self.replan_s[1 - UPLOADS_SEEN:], self.clock() - c0]
         self.current = 1
@@ -484,7 +490,8 @@ class MissionRun:
         again."""
         if self.position is None:
             return
-        h = math.radians(self.heading or 0.0)
+        # Backing up, what it ran into is behind it.
+        h = math.radians((self.heading or 0.0) + 180.0 * (self.current in self.backed_into))
         here = self._here()
         cells = []
         for reach in (self.mission.vehicle.radius_m + 0.5 * self.res, self.mission.vehicle.radius_m + self.res):

@@ -596,12 +596,17 @@ def reversed_legs(marks: np.ndarray, primitives: np.ndarray, table: tuple[Primit
 
 
 def lattice_metrics(primitives: np.ndarray, table: tuple[Primitive, ...], resolution: float,
-                    change_cost_m: float) -> RouteMetrics:
+                    change_cost_m: float, cusp_cost_m: float = 0.0) -> RouteMetrics:
     """A car route measured as it is driven: the length of its centre line (arcs as arcs), its turns (runs of
     45-degree changes the same way: a corner driven as one), the degrees turned, and its cost in metres
-    (length plus `change_cost_m` per 45 degrees; the per-cell margin is not a distance and is left out)."""
-    turns = [table[p].turn for p in primitives.tolist()]
+    (length, REVERSE_PENALTY times it backing up, plus `change_cost_m` per 45 degrees and `cusp_cost_m` per
+    change of gear; the per-cell margin is not a distance and is left out)."""
+    prims = [table[p] for p in primitives.tolist()]
+    turns = [p.turn for p in prims]
     changes = sum(1 for t in turns if t)
     corners = sum(1 for i, t in enumerate(turns) if t and (i == 0 or turns[i - 1] != t))
-    length = sum(table[p].length for p in primitives.tolist()) * resolution
-    return RouteMetrics(length, corners, 45.0 * changes, length + change_cost_m * changes)
+    length = sum(p.length for p in prims) * resolution
+    backed = sum(p.length for p in prims if p.reverse) * resolution
+    cusps = sum(p.cusp for p in prims)
+    cost = length + (REVERSE_PENALTY - 1.0) * backed + change_cost_m * changes + cusp_cost_m * cusps
+    return RouteMetrics(length, corners, 45.0 * changes, cost)

@@ -252,7 +252,8 @@ def plan_route(
     # route by the arcs it drives, not by the staircase of its cells.
     if prims is not None:
         metrics = lattice_metrics(prims, table, grid.resolution,
-                                  car_change_cost(settings, vehicle, grid.resolution) * grid.resolution)
+                                  car_change_cost(settings, vehicle, grid.resolution) * grid.resolution,
+                                  car_cusp_cost(vehicle, grid.resolution) * grid.resolution)
     else:
         model = pivot_model(vehicle) if settings.cost == "time" else None
         metrics = route_metrics(route, grid.resolution, turn_cost_m, start_heading, model)

@@ -133,7 +133,7 @@ def hidden_obstacles(mission: Mission, recipe: WorldRecipe, index: int) -> list[
             mask = _mask(item, blocked.shape)
             if (mask & (blocked | keep)).any():
                 continue
-            free = ~inflate(blocked | mask, radius)
+            free = ~inflate(blocked | mask, radius, edge=False)  # where obstacles may go, by cells alone
             if all(reachable(free, a, b) for a, b in pairwise(stops)):
                 blocked |= mask
                 out.append(item)

@@ -778,7 +778,7 @@ class MissionRun:
         x0, y0 = max(int(cells[:, 0].min()) - r, 0), max(int(cells[:, 1].min()) - r, 0)
         x1, y1 = min(int(cells[:, 0].max()) + r, w - 1), min(int(cells[:, 1].max()) + r, h - 1)
         box = (slice(y0, y1 + 1), slice(x0, x1 + 1))
-        self.inflated[box] |= inflate(self.known[box], self.mission.vehicle.radius_m / self.res)
+        self.inflated[box] |= inflate(self.known[box], self.mission.vehicle.radius_m / self.res, edge=False)
 
     def _blocked_ahead_m(self) -> float:
         """Distance along the rest of the route (from the start of the leg being driven, whose first cell

@@ -7,11 +7,13 @@ Example:
     >>> g = GridMap.empty(4, 3, resolution=0.5)
     >>> g.width, g.height, g.is_free(3, 2)
     (4, 3, True)
-    >>> int(inflate(np.eye(3, dtype=bool), radius_cells=0.6).sum())
+    >>> int(inflate(np.eye(3, dtype=bool), radius_cells=0.6, edge=False).sum())
     7
-    >>> wall = np.zeros((1, 5), dtype=bool); wall[0, 0] = True
-    >>> margin_cost(wall, radius_cells=1.0, margin_cells=2.0, weight=4.0).tolist()
-    [[0.0, 4.0, 3.0, 1.0, 0.0]]
+    >>> inflate(np.zeros((3, 3), dtype=bool), radius_cells=0.6).astype(int).tolist()   # the edge is an obstacle
+    [[1, 1, 1], [1, 0, 1], [1, 1, 1]]
+    >>> pillar = np.zeros((7, 7), dtype=bool); pillar[3, 3] = True
+    >>> margin_cost(pillar, radius_cells=1.0, margin_cells=2.0, weight=4.0)[3].tolist()   # the middle row
+    [4.0, 3.0, 4.0, 0.0, 4.0, 3.0, 4.0]
 """
 
 from __future__ import annotations
@@ -61,24 +63,28 @@ def _gap(ox: int, oy: int) -> float:
     return float(np.hypot(max(abs(ox) - 0.5, 0.0), max(abs(oy) - 0.5, 0.0)))
 
 
-def inflate(blocked: np.ndarray, radius_cells: float) -> np.ndarray:
-    """Block every cell whose centre lies closer than `radius_cells` to a blocked cell.
+def inflate(blocked: np.ndarray, radius_cells: float, edge: bool = True) -> np.ndarray:
+    """Block every cell whose centre lies closer than `radius_cells` to a blocked cell, or with `edge` to
+    the map's edge: what lies beyond it is unknown, and the rover must not leave the map (the simulator
+    counts that a collision, as it does running into a wall).
 
     A rover of that radius centred on a free cell then cannot touch an obstacle.
     """
-    if radius_cells <= 0 or not blocked.any():
+    if radius_cells <= 0 or not (edge or blocked.any()):
         return blocked.copy()
     r = int(np.ceil(radius_cells + 0.5))
-    out = blocked.copy()
-    h, w = blocked.shape
+    pad = r if edge else 0
+    src_all = np.pad(blocked, pad, constant_values=True) if pad else blocked
+    out = src_all.copy()
+    h, w = src_all.shape
     for oy in range(-r, r + 1):
         for ox in range(-r, r + 1):
             gap = _gap(ox, oy)
             if (ox, oy) == (0, 0) or gap >= radius_cells:
                 continue
-            src = blocked[max(0, -oy) : h - max(0, oy), max(0, -ox) : w - max(0, ox)]
+            src = src_all[max(0, -oy) : h - max(0, oy), max(0, -ox) : w - max(0, ox)]
             out[max(0, oy) : h - max(0, -oy), max(0, ox) : w - max(0, -ox)] |= src
-    return out
+    return out[pad : h - pad, pad : w - pad] if pad else out
 
 
 def margin_cost(blocked: np.ndarray, radius_cells: float, margin_cells: float, weight: float) -> np.ndarray:
@@ -93,14 +99,16 @@ def margin_cost(blocked: np.ndarray, radius_cells: float, margin_cells: float, w
     r = int(np.ceil(outer + 0.5))
     near = [(ox, oy, g) for oy in range(-r, r + 1) for ox in range(-r, r + 1)
             if (ox, oy) != (0, 0) and (g := _gap(ox, oy)) < outer]
-    if margin_cells <= 0 or weight <= 0 or not near or not blocked.any():
+    if margin_cells <= 0 or weight <= 0 or not near:
         return cost  # no cell centre lies in the margin (e.g. 1 m cells, a margin under half a cell)
-    nearest = np.full(blocked.shape, np.inf)
-    h, w = blocked.shape
+    padded = np.pad(blocked, r, constant_values=True)  # the map's edge is an obstacle, as inflate() says
+    nearest = np.full(padded.shape, np.inf)
+    h, w = padded.shape
     for ox, oy, gap in near:
-        src = blocked[max(0, -oy) : h - max(0, oy), max(0, -ox) : w - max(0, ox)]
+        src = padded[max(0, -oy) : h - max(0, oy), max(0, -ox) : w - max(0, ox)]
         view = nearest[max(0, oy) : h - max(0, -oy), max(0, ox) : w - max(0, -ox)]
         np.minimum(view, np.where(src, gap, np.inf), out=view)
+    nearest = nearest[r:-r, r:-r]
     inside = nearest < outer
     cost[inside] = weight * np.clip((outer - nearest[inside]) / margin_cells, 0.0, 1.0)
     cost[blocked] = 0.0

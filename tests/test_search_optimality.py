@@ -14,6 +14,7 @@ from rover_planner.planning.amended_astar import AmendedAStar
 from rover_planner.planning.astar import AStar, astar
 from rover_planner.planning.moves import neighbourhood
 from rover_planner.planning.route import route_metrics
+from rover_planner.planning.search_core import H_MANHATTAN, SearchWorkspace
 from rover_planner.planning.turn_cost import PivotModel, TurnCosts
 
 
@@ -237,3 +238,23 @@ def test_a_route_back_through_the_start_may_turn_there():
     turns = TurnCosts.travel_time(neighbourhood(4), model, 0.25)
     result, reached = AmendedAStar(blocked, 4, turns).plan_tour((5, 1), goals, 45.0)
     assert reached == 2 and math.isclose(result.cost, expected, rel_tol=1e-9)
+
+
+def test_a_workspace_hands_its_clean_state_buffers_to_the_next_of_its_size_never_to_one_alive():
+    # Replans and repeated queries skip writing g afresh: the buffers of a workspace gone go to the next one of
+    # the same size, reset by its searches; two workspaces alive at once never share them.
+    import gc
+
+    blocked = np.zeros((40, 40), dtype=bool)
+    blocked[5:35, 20] = True
+    first = SearchWorkspace(blocked, neighbourhood(4), n_headings=4)
+    second = SearchWorkspace(blocked, neighbourhood(4), n_headings=4)
+    assert first.g is not second.g
+    cost = first.run((0, 0), (39, 39), turns=None, start_g=np.zeros(4), h_kind=H_MANHATTAN).cost
+    kept = first.g
+    del first
+    gc.collect()
+    third = SearchWorkspace(blocked, neighbourhood(4), n_headings=4)
+    assert third.g is kept and np.isinf(third.g).all() and not third.flags.any()
+    assert third.run((0, 0), (39, 39), turns=None, start_g=np.zeros(4), h_kind=H_MANHATTAN).cost == cost
+    assert SearchWorkspace(blocked[:30], neighbourhood(4), n_headings=4).g is not second.g

@@ -31,7 +31,9 @@ Example:
 
 from __future__ import annotations
 
+import threading
 import time
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -565,6 +567,55 @@ def core_is_compiled() -> bool:
     return is_cached(_expand)
 
 
+class _StateBuffers:
+    """One search's per-state arrays: g (inf: not reached), the flag byte, the states touched (so that the next
+    search resets only those: up to 1/16 of all) and the radix heap's entries."""
+
+    def __init__(self, n_states: int) -> None:
+        index = np.int32 if n_states < 2**31 else np.int64
+        self.n_states = n_states
+        self.g = np.full(n_states, np.inf)
+        self.flags = np.zeros(n_states, dtype=np.uint8)
+        self.touched = np.empty(max(1024, n_states // 16), dtype=index)
+        capacity = max(1024, min(n_states, 1 << 16))
+        self.rk = np.empty(capacity, dtype=np.uint64)
+        self.rs = np.empty(capacity, dtype=index)
+        self.rn = np.empty(capacity, dtype=index)
+
+    @property
+    def nbytes(self) -> int:
+        return sum(a.nbytes for a in (self.g, self.flags, self.touched, self.rk, self.rs, self.rn))
+
+
+class _StatePool:
+    """The state buffers of the last workspace gone, kept for the next one of the same size: a replan, the next
+    query on a map. A fresh set costs writing inf to every state's g and the page faults of new memory, on a
+    2048 x 2048 map about as much as a short search; one handed on is clean already (every search resets the
+    states it touched, in a `finally`). A workspace takes a set for itself alone and gives it back when it is
+    garbage, so two alive at once never share one. One set is kept, of at most KEEP_BYTES."""
+
+    KEEP_BYTES = 512 << 20
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._kept: _StateBuffers | None = None
+
+    def take(self, n_states: int) -> _StateBuffers:
+        with self._lock:
+            kept, self._kept = self._kept, None
+        if kept is not None and kept.n_states == n_states:
+            return kept
+        return _StateBuffers(n_states)
+
+    def give(self, buffers: _StateBuffers) -> None:
+        if buffers.nbytes <= self.KEEP_BYTES:
+            with self._lock:
+                self._kept = buffers
+
+
+_POOL = _StatePool()
+
+
 class SearchWorkspace:
     """Buffers for repeated searches on one map: 9.25 bytes per state, plus the open list.
 
@@ -609,17 +660,12 @@ class SearchWorkspace:
         self.shift = int(n_headings).bit_length() - 1
         self.n_headings = n_headings
         n_states = self.blocked.shape[0] * n_headings
-        index = np.int32 if n_states < 2**31 else np.int64
-        self.g = np.full(n_states, np.inf)
-        self.flags = np.zeros(n_states, dtype=np.uint8)
-        capacity = max(1024, min(n_states, 1 << 16))
-        self.rk = np.empty(capacity, dtype=np.uint64)
-        self.rs = np.empty(capacity, dtype=index)
-        self.rn = np.empty(capacity, dtype=index)
+        self._states = _POOL.take(n_states)
+        weakref.finalize(self, _POOL.give, self._states)
+        self.g, self.flags, self.touched = self._states.g, self._states.flags, self._states.touched
+        self.rk, self.rs, self.rn = self._states.rk, self._states.rs, self._states.rn
         self.heads = np.full(65, -1, dtype=np.int64)
         self.queue = np.zeros(4, dtype=np.int64)
-        # States a search set g for, so the next one resets only those: up to 1/16 of all.
-        self.touched = np.empty(max(1024, n_states // 16), dtype=index)
         self.learned = np.zeros(n_states if learn else 0)
         self.learned_goal: tuple[int, int] | None = None
 
@@ -656,6 +702,7 @@ class SearchWorkspace:
 
     def _grow(self) -> None:
         self.rk, self.rs, self.rn = (np.concatenate([a, np.empty_like(a)]) for a in (self.rk, self.rs, self.rn))
+        self._states.rk, self._states.rs, self._states.rn = self.rk, self.rs, self.rn
 
     def run(
         self,

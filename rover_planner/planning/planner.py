@@ -341,17 +341,21 @@ def _drivable(route: np.ndarray, prims: np.ndarray | None, table: tuple[Primitiv
     """The waypoints of `route` the vehicle drives clear, starting from its turning points: for a car route
     (`prims` over `table`) the ends of the primitives that begin or end a heading change, so that the
     straight legs between them follow the arcs. Goals are waypoints even when the route runs straight
-    through them (a car route's where a primitive ends on them: its arcs may cross a goal on the way)."""
+    through them (a car route's where a primitive ends on them: its arcs may cross a goal on the way), and so
+    are a car route's cusps."""
+    cusps: list[int] = []
     if prims is None:
         corners, ends = turning_point_indices(route), range(len(route))
     else:
         corners = np.union1d([0, len(route) - 1], route_marks(prims, table))
         ends = np.concatenate([[0], primitive_ends(prims, table)]).tolist()
+        # Where the gear changes stays a waypoint whatever the mending does: a leg is driven in one gear.
+        cusps = [ends[i] for i, p in enumerate(prims.tolist()) if table[p].cusp and i > 0]
     cells = route.tolist()
     goal_at, i = [], 0
     for n in ends:
         while i < len(goals) and tuple(cells[n]) == goals[i]:
             goal_at.append(n)
             i += 1
-    return drivable_marks(route, np.union1d(corners, goal_at), np.array(goal_at), grid.blocked, grid.resolution,
-                          model, start_m)
+    keep = np.union1d(goal_at, cusps).astype(np.int64)
+    return drivable_marks(route, np.union1d(corners, keep), keep, grid.blocked, grid.resolution, model, start_m)

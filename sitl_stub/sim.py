@@ -160,7 +160,7 @@ class Simulator:
         self._ranges_at: tuple[float, int, list[int]] | None = None  # (t, max cm, OBSTACLE_DISTANCE's distances)
         # (mission, inputs, answer) of _stops_at, asked every step of a leg; the mission by identity: an
         # upload stores a new list
-        self._stops: tuple[list[Item], tuple[Any, ...], bool] | None = None
+        self._stops: tuple[list[Item], tuple[Any, ...], tuple[bool, float]] | None = None
 
     # --- sending -------------------------------------------------------------------------
 
@@ -377,7 +377,7 @@ class Simulator:
                 self._verified()
             return
         target = self._home_local if item.command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH else self._target(item)
-        leg = Leg(self.leg_origin, target, self._stops_at(self.current, target))
+        leg = Leg(self.leg_origin, target, *self._stops_at(self.current, target))
         if not step(v, leg, self.params, dt, self.speed_override, self.reversed):
             return
         self.leg_origin = target
@@ -404,25 +404,42 @@ class Simulator:
         """Where a (copied) navigation command goes, in metres: from the copy, not from storage."""
         return self._local(item)
 
-    def _stops_at(self, seq: int, target: tuple[float, float]) -> bool:
-        """Whether to arrive stopped: at the last item, or (skid steering) before a turn sharp enough to pivot."""
+    def _stops_at(self, seq: int, target: tuple[float, float]) -> tuple[bool, float]:
+        """Whether to arrive stopped (at the last item, on a hold, or (skid steering) before a turn sharp enough
+        to pivot), and if not how far on along the mission the next stop is (inf: further than braking needs)."""
         inputs = (seq, target, self.leg_origin, self.params.skid_steering, self.params["WP_PIVOT_ANGLE"])
         if self._stops is None or self._stops[0] is not self.missions.items or self._stops[1] != inputs:
             self._stops = (self.missions.items, inputs, self._stops_at_now(seq, target))
         return self._stops[2]
 
-    def _stops_at_now(self, seq: int, target: tuple[float, float]) -> bool:
-        if self.missions.item(seq).command == mavlink.MAV_CMD_NAV_WAYPOINT and int(self.missions.item(seq).param1) > 0:
+    def _stops_at_now(self, seq: int, target: tuple[float, float]) -> tuple[bool, float]:
+        reach = self.params["WP_SPEED"] ** 2 / self.params["ATC_ACCEL_MAX"] + 1.0  # more than braking takes
+        origin, room = self.leg_origin, 0.0
+        while True:
+            nxt = next((s for s in range(seq + 1, self.missions.count)
+                        if self.missions.item(s).command in NAV_COMMANDS), None)
+            if self._stops_there(seq, origin, target, nxt):
+                return room == 0.0, room
+            assert nxt is not None
+            after = self._local(self.missions.item(nxt))
+            room += math.dist(target, after)
+            if room > reach:
+                return False, math.inf
+            seq, origin, target = nxt, target, after
+
+    def _stops_there(self, seq: int, origin: tuple[float, float], target: tuple[float, float],
+                     nxt: int | None) -> bool:
+        """Whether item `seq`, reached by the leg `origin` -> `target`, is where the rover stops; `nxt` the next
+        navigation command's index."""
+        item = self.missions.item(seq)
+        if item.command == mavlink.MAV_CMD_NAV_WAYPOINT and int(item.param1) > 0:
             return True  # a hold time: ModeAuto::do_nav_wp's always_stop_at_destination
-        nxt = next((self.missions.item(s) for s in range(seq + 1, self.missions.count)
-                    if self.missions.item(s).command in NAV_COMMANDS), None)
-        if nxt is None or nxt.command != mavlink.MAV_CMD_NAV_WAYPOINT:
+        if nxt is None or self.missions.item(nxt).command != mavlink.MAV_CMD_NAV_WAYPOINT:
             return True
         if not self.params.skid_steering:
             return False  # an Ackermann rover cannot pivot: it drives through the corner
-        nx, ny = self._local(nxt)
-        turn = wrap180(bearing(nx - target[0], ny - target[1])
-                       - bearing(target[0] - self.leg_origin[0], target[1] - self.leg_origin[1]))
+        nx, ny = self._local(self.missions.item(nxt))
+        turn = wrap180(bearing(nx - target[0], ny - target[1]) - bearing(target[0] - origin[0], target[1] - origin[1]))
         return abs(turn) > self.params["WP_PIVOT_ANGLE"]
 
     # --- AP_Mission, as far as the stub's commands go -----------------------------------------

@@ -45,7 +45,7 @@ from rover_planner.mavlink.vehicle_status import arm_when_ready, status_watch, w
 from rover_planner.mission.geo import GeoPoint, cells_to_geo, geo_to_enu
 from rover_planner.mission.plan import home_point
 from rover_planner.mission.schema import Mission
-from rover_planner.planning.clearance import clearance
+from rover_planner.planning.clearance import clearance, edge_clearance
 from rover_planner.planning.grid import GridMap, inflate
 from rover_planner.planning.obstacle_map import across_edges, cells_hit, obstacle_points, off_known
 from rover_planner.planning.planner import plan_route, plans_for_a_car
@@ -671,8 +671,12 @@ class MissionRun:
         e, n = self.position
         r = self.mission.vehicle.radius_m
         d = clearance(np.array([[e, n]]), self.known, self.res, max(r, self.res))
+        edge = float(edge_clearance(np.array([[e, n]]), self.known.shape, self.res)[0])
+        what = "the map's edge" if edge < d else "a blocked cell"
+        d = min(d, edge)
         x, y = int(e // self.res), int(n // self.res)
-        inside = 0 <= y < self.known.shape[0] and 0 <= x < self.known.shape[1] and bool(self.known[y, x])
+        on_map = 0 <= y < self.known.shape[0] and 0 <= x < self.known.shape[1]
+        inside = not on_map or bool(self.known[y, x])
         if not (inside or d < r):
             if self.spell is not None:
                 self.log.event("clearance", "info", f"clear again after {self.sim_time_s - self.spell[0]:.1f} s "
@@ -689,11 +693,12 @@ class MissionRun:
         if inside and not self.spell[2]:
             self.spell[2] = True
             self.summary.collisions += 1
-            self._notice("clearance", f"collision: the rover's centre is inside blocked cell ({x}, {y}) at "
-                         f"({e:.2f}, {n:.2f})", "error", clearance_m=0.0, inside=True, east=e, north=n)
+            where = f"inside blocked cell ({x}, {y})" if on_map else "off the map"
+            self._notice("clearance", f"collision: the rover's centre is {where} at ({e:.2f}, {n:.2f})", "error",
+                         clearance_m=0.0, inside=True, east=e, north=n)
         elif new:
             self._notice("clearance", f"clearance violation: the rover at ({e:.2f}, {n:.2f}) m has its centre "
-                         f"{d:.2f} m from a blocked cell, within its radius {r:g} m", clearance_m=d, inside=False,
+                         f"{d:.2f} m from {what}, within its radius {r:g} m", clearance_m=d, inside=False,
                          east=e, north=n)
 
     def _watch_stall(self) -> None:

@@ -88,3 +88,17 @@ def clearance(shape: np.ndarray, blocked: np.ndarray, res: float, reach: float) 
     `reach` bounds the search (an obstacle further off counts as `reach`)."""
     return float(shape_clearance(np.ascontiguousarray(shape, dtype=np.float64).reshape(-1, 2),
                                    np.asarray(blocked, dtype=np.bool_), float(res), float(reach)))
+
+
+def edge_clearance(points: np.ndarray, shape: tuple[int, ...], res: float) -> np.ndarray:
+    """Distance (m) from each of `points` (east, north) to the edge of a map of `shape` (rows, columns) cells of
+    `res` m, 0 off it: the edge is an obstacle as planning's inflation has it (grid.inflate).
+
+    Example:
+        >>> edge_clearance(np.array([[0.5, 3.0], [2.0, 2.0], [-1.0, 1.0]]), (5, 4), 1.0).tolist()
+        [0.5, 2.0, 0.0]
+    """
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    h, w = shape[:2]
+    return np.maximum(np.minimum.reduce([p[:, 0], p[:, 1], w * res - p[:, 0], h * res - p[:, 1]]), 0.0)
+

@@ -81,11 +81,17 @@ def predict_arrivals(points_m: np.ndarray, start_heading: float | None, model: P
 @njit(cache=True)
 def _drive(lengths: np.ndarray, stops: np.ndarray, pauses: np.ndarray, t: float, cruise: float,
            accel: float) -> np.ndarray:
-    """Arrival time at the end of each leg: the speed carries over corners driven through."""
-    out = np.empty(len(lengths))
+    """Arrival time at the end of each leg: the speed carries over corners driven through, no faster than lets
+    the vehicle stop where it must further on (ArduPilot's S-curves end every leg at rest: a short leg before
+    a stop is entered slowly)."""
+    n = len(lengths)
+    cap = np.empty(n)  # the most speed leg i may end at
+    for i in range(n - 1, -1, -1):
+        cap[i] = 0.0 if stops[i] else min(cruise, math.sqrt(cap[i + 1] ** 2 + 2.0 * accel * lengths[i + 1]))
+    out = np.empty(n)
     v = 0.0
-    for i in range(len(lengths)):
-        leg_s, v = leg_time_s(lengths[i], v, 0.0 if stops[i] else cruise, cruise, accel)
+    for i in range(n):
+        leg_s, v = leg_time_s(lengths[i], v, cap[i], cruise, accel)
         t += leg_s
         out[i] = t
         t += pauses[i]

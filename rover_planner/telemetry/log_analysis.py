@@ -14,7 +14,7 @@ are decoded from JSON, everything else is counted by channel. Times are the vehi
 - uploads: MISSION_COUNT sent to the vehicle up to its MISSION_ACK; "resent" counts the
   repeated MISSION_COUNTs plus every MISSION_ITEM_INT sent more than once (the planner's own
   "retries" counts its timeouts); one without an ACK is "unanswered".
-- clearance: from the rover's centre to the nearest blocked cell of the last `/map`
+- clearance: from the rover's centre to the nearest blocked cell of the last `/map`, or its edge
   grid (the planner's knowledge at the end, discovered obstacles included), per track
   sample. Besides the least, spells (runs of consecutive samples) count how often the
   rover came too close: "clearance violations" within the vehicle's radius (the attached
@@ -44,6 +44,7 @@ import numpy as np
 import yaml
 
 from rover_planner.mission.geo import GeoPoint, geo_to_enu_arrays
+from rover_planner.planning.clearance import edge_clearance
 from rover_planner.telemetry.log_reader import LogReader, from_vehicle, is_raw, to_vehicle
 
 MOVING_M_S = 0.1
@@ -476,9 +477,10 @@ def _finish(p: _Pass, reader: LogReader) -> LogAnalysis:
 
 
 def _clearance(a: LogAnalysis, tr: Track, radius: float | None) -> None:
-    """Least clearance and the spells too close to, or inside, a blocked cell of the last /map."""
+    """Least clearance and the spells too close to, or inside, a blocked cell of the last /map or its edge."""
     assert a.grid is not None
-    d = clearances(a.grid[0], a.grid[1], np.column_stack([tr.east, tr.north]))
+    points = np.column_stack([tr.east, tr.north])
+    d = np.minimum(clearances(a.grid[0], a.grid[1], points), edge_clearance(points, a.grid[0].shape, a.grid[1]))
     if not np.isfinite(d).any():  # nothing blocked
         return
     a.min_clearance_m = float(d.min())

@@ -40,7 +40,7 @@ def summary_text(a: LogAnalysis) -> str:
     up = (f"{len(ups)} ({sum(u.items for u in ups)} items, {sum(u.resent for u in ups)} resent, "
           f"{sum(u.seconds for u in ups):.2f} s, {sum(u.answered and not u.accepted for u in ups)} refused, "
           f"{sum(not u.answered for u in ups)} unanswered)") if ups else "0"
-    clearance = f"{a.min_clearance_m:.2f} m (rover centre to the last /map's nearest blocked cell)" \
+    clearance = f"{a.min_clearance_m:.2f} m (rover centre to the last /map's nearest blocked cell or edge)" \
         if a.min_clearance_m is not None else "-"
     rows = [
         ("log", f"{a.path} ({'complete' if a.complete else 'cut short'})"),

@@ -562,7 +562,11 @@ class Simulator:
             self.mode = mode
             self.leg_origin = (self.vehicle.x, self.vehicle.y)
             self.speed_override = None  # as ArduPilot: entering a mode starts from WP_SPEED
-            self.reversed = False  # Mode::enter(): init_reversed_flag()
+            # Mode::enter()'s init_reversed_flag(): forward on entering an autopilot mode, but for AUTO resuming a
+            # stopped mission (ModeAuto's override: `if (!mission.is_resume())`); HOLD and MANUAL keep the gear.
+            resuming = mode == AUTO and self.mission_state == STOPPED and self.current > 0
+            if mode in (AUTO, GUIDED, RTL) and not resuming:
+                self.reversed = False
             if mode != GUIDED:
                 self.guided = None
             if mode == AUTO:

@@ -124,7 +124,7 @@ def test_cli_car_with_no_room_to_turn_backs_up_or_exits_3(tmp_path: Path) -> Non
     path.write_text(_with(**lane, vehicle="{steering: ackermann, turn_radius_m: 0.9}"))
     r = _cli("plan", str(path))
     assert r.returncode == 0, r.stderr
-    assert "backs up where it cannot turn round: 1 of 1 legs (MAV_CMD_DO_SET_REVERSE in the mission uploaded)" \
+    assert "backs up where it cannot turn round: 1 of 1 legs (MAV_CMD_DO_SET_REVERSE in its mission)" \
         in r.stdout and r.stdout.rstrip().endswith("backing up")
     out = tmp_path / "m.waypoints"
     r = _cli("plan", str(path), "--out", str(out))

@@ -17,6 +17,7 @@ from sitl_harness import NO_BOOT, command, download, load, run_until, running_st
 from rover_planner.mission.geo import enu_to_geo
 from sitl_stub.link import Link
 from sitl_stub.sim import AUTO, HOLD, INITIALISING, RATE_HZ, Simulator
+from sitl_stub.vehicle import course
 
 NEVER = 1e6  # simulated seconds: a phase that does not end during the test
 
@@ -284,13 +285,24 @@ def test_do_set_reverse_backs_up_after_the_waypoint_before_it_stopping_there_fir
         assert sim.mission_complete and sim.reached == [1, 3] and not reversed_early  # (nav items only)
         assert speed_at_cusp is not None and speed_at_cusp <= 0.1  # stopped on it (the hold)
         assert abs(v.x - 4.0) < 0.5 and abs((v.heading - 90.0 + 180.0) % 360.0 - 180.0) < 5.0 and v.pivot_time == 0.0
-        # Entering a mode resets the gear (Mode::enter); set to item 2 while not running, the do-command there is
-        # loaded and run when AUTO resumes the mission (AP_Mission::set_current_cmd, resume).
+        # The gear outlives the mission: HOLD keeps it, and so does AUTO entered to resume a mission
+        # (ModeAuto::init_reversed_flag), so a forward mission with no DO_SET_REVERSE is driven tail first...
         sim.set_mode(HOLD)
-        assert not sim.reversed
-        sim._set_current_cmd(2)
+        assert sim.reversed
+        load(sim, [(16, 0, 0, 8.0, 5.25)])
+        sim._set_current_cmd(1)
         sim.set_mode(AUTO)
-        run_until(sim, lambda: sim.reversed, limit_s=sim.t + 5)
+        run_until(sim, lambda: v.speed > 0.3, limit_s=sim.t + 10)
+        assert sim.reversed and v.backing  # tail first (a skid rover pivots its tail to the waypoint, a car cannot)
+        assert frame == "ackermann" or abs((course(v) - 90.0 + 180.0) % 360.0 - 180.0) < 5.0
+        # ... and one that says DO_SET_REVERSE 0 first is driven forward: set to item 1 while not running, the
+        # do-command there is loaded and run when AUTO resumes the mission (AP_Mission::set_current_cmd, resume).
+        sim.set_mode(HOLD)
+        run_until(sim, lambda: v.speed == 0.0, limit_s=sim.t + 10)
+        load(sim, [(194, 0, 0, 0.0, 0.0), (16, 0, 0, 4.0, 5.25)])
+        sim._set_current_cmd(1)
+        sim.set_mode(AUTO)
+        run_until(sim, lambda: not sim.reversed, limit_s=sim.t + 5)
     finally:
         link.close()
 

@@ -85,7 +85,7 @@ def _summary(mission: Mission, plan: Plan, auto: bool) -> str:
                      "cannot make (amended plans for a car)")
     if any(plan.backing):
         lines.append(f"backs up where it cannot turn round: {sum(plan.backing)} of {len(plan.backing)} legs "
-                     "(MAV_CMD_DO_SET_REVERSE in the mission uploaded)")
+                     "(MAV_CMD_DO_SET_REVERSE in its mission)")
     lines.append("   #  cell          lat            lon              eta s")
     lines += [f"{i:4d}  {f'({w.x},{w.y})':12s}  {w.lat:.8f}  {w.lon:.8f}  {w.eta_s:7.1f}"
               + ("  backing up" if w.backing else "") for i, w in enumerate(plan.waypoints)]
@@ -203,7 +203,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         raise type(e)(f"{mission.source}: {e}") from None
     if args.out:
         route = WaypointMission(home_point(mission), [GeoPoint(w.lat, w.lon, 0.0) for w in plan.waypoints[1:]],
-                                plan.backing if any(plan.backing) else None)
+                                plan.gears)
         write_waypoint_file(args.out, route, cruise_speed_m_s=mission.vehicle.speed_m_s)
     if args.png:
         from rover_planner.mission.render import render_png  # matplotlib is slow to import: only when drawing

@@ -46,10 +46,15 @@ def _route_for_upload(path: str) -> tuple[GeoPoint, list[GeoPoint], str, Mission
         prepare_core()
         plan = plan_mission(mission)
         route = [GeoPoint(w.lat, w.lon, 0.0) for w in plan.waypoints[1:]]
-        backing = plan.backing if any(plan.backing) else None
-        return home_point(mission), route, f"planned {plan.algorithm}: {plan.metrics.length_m:.1f} m", mission, backing
+        what = f"planned {plan.algorithm}: {plan.metrics.length_m:.1f} m"
+        if any(plan.backing):
+            what += f", backing up on {sum(plan.backing)} of {len(plan.backing)} legs (MAV_CMD_DO_SET_REVERSE)"
+        return home_point(mission), route, what, mission, plan.gears
     wp = read_waypoint_file(path)
-    return wp.home, wp.waypoints, f"read {len(wp.waypoints)} waypoints", None, wp.backing
+    what = f"read {len(wp.waypoints)} waypoints"
+    if wp.backing is not None and any(wp.backing):
+        what += f", backing up on {sum(wp.backing)} legs (MAV_CMD_DO_SET_REVERSE)"
+    return wp.home, wp.waypoints, what, None, wp.backing
 
 
 def _transfer_progress(done: int, total: int) -> None:

@@ -70,9 +70,10 @@ def mission_items(home: GeoPoint, route: list[GeoPoint], ardupilot: bool = True,
                   cusp_hold_s: float = 0.0) -> list[MissionItem]:
     """NAV_WAYPOINT items for `route` (alt relative to home), with ArduPilot's home item 0 first.
 
-    `backing[i]`: the leg to route[i] is driven backing up; a MAV_CMD_DO_SET_REVERSE (param1 1: reverse,
-    0: forward) then goes before each stretch in one gear, and the waypoint where the gear changes holds
-    `cusp_hold_s` (param1), as mission/reversing.py says.
+    `backing[i]` (a car's route: None for a vehicle that pivots): the leg to route[i] is driven backing up;
+    a MAV_CMD_DO_SET_REVERSE (param1 1: reverse, 0: forward) then goes before each stretch in one gear, the
+    first included, and the waypoint where the gear changes holds `cusp_hold_s` (param1), as
+    mission/reversing.py says.
     """
     items: list[MissionItem] = []
     if ardupilot:

@@ -62,6 +62,11 @@ class Plan:
         return [w.backing for w in self.waypoints[1:]]
 
     @property
+    def gears(self) -> list[bool] | None:
+        """`backing` for a car's route (its mission says the gear: mission/reversing.py), None for a grid route."""
+        return self.backing if self.car_turn_radius_m is not None else None
+
+    @property
     def predicted_travel_s(self) -> float:
         """When the vehicle is predicted to reach the last waypoint, from the start."""
         return self.waypoints[-1].eta_s if self.waypoints else 0.0

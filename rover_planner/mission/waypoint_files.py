@@ -286,7 +286,7 @@ class _Gears:
         self.legs.append(self.reverse)
 
     def backing(self) -> list[bool] | None:
-        return self.legs if self.said and any(self.legs) else None
+        return self.legs if self.said else None
 
 
 def _parse_wpl_row(source: str, lineno: int, text: str, seq: int) -> tuple[int, float, GeoPoint]:

@@ -241,7 +241,9 @@ class MissionRun:
             self._notice("route_not_clear", f"{kind} from {start}: {drive.warning()}", **drive.figures())
         self.items = self.mission_items(cells[marks[1:]], plan.backing)
         # A do-command (a change of gear) stands where the waypoint before it is: item s is at cells[marks[s]].
-        points = nav_points(self.items, self.vehicle.ardupilot)
+        # (A vehicle without ArduPilot's home item keeps marks as they are: item s is waypoint s + 1 there, and
+        # the rest of the run counts on len(marks) - 1 items.)
+        points = nav_points(self.items) if self.vehicle.ardupilot else list(range(len(marks)))
         self.route = MissionRoute(cells, marks[points])
         self.backed_into = {s for s, j in enumerate(points) if plan.backing is not None and j > 0 and
                             self.items[s].command == mavlink.MAV_CMD_NAV_WAYPOINT and plan.backing[j - 1]}
@@ -868,6 +870,8 @@ class MissionRun:
     def _reached(self, seq: int) -> None:
         if self.route is None or not 1 <= seq < len(self.route.marks):
             return
+        if seq < len(self.items) and self.items[seq].command != mavlink.MAV_CMD_NAV_WAYPOINT:
+            return  # a do-command (a change of gear) reached is no place: the waypoint before it was
         cell = tuple(int(v) for v in self.route.cells[self.route.marks[seq]])
         if seq == len(self.route.marks) - 1:
             # Its last item reached, the vehicle's mission is complete (ArduPilot says so in MISSION_CURRENT

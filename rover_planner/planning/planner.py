@@ -59,7 +59,7 @@ class RoutePlan:
     arrivals_s: np.ndarray = field(default_factory=lambda: np.zeros(0))  # predicted, per waypoint (travel_time.py)
     primitives: np.ndarray | None = None  # a car route's moves (car_lattice.py, `car_table`); None: grid cells
     heuristic: str = ""
-    backing: np.ndarray | None = None  # per leg (waypoint i to i + 1): driven backing up; None: no leg is
+    backing: np.ndarray | None = None  # a car route's legs (waypoint i to i + 1): driven backing up; None: no car
 
     @property
     def reverses(self) -> bool:
@@ -262,8 +262,7 @@ def plan_route(
         points[0] = start_m
     backing = reversed_legs(drive.marks, prims, table) if prims is not None else None
     arrivals = predict_arrivals(points, start_heading, pivot_model(vehicle), backing)
-    return RoutePlan(route, metrics, expanded, turn_cost_m, drive, settings.cost, arrivals, prims, heuristic,
-                     backing if backing is not None and backing.any() else None)
+    return RoutePlan(route, metrics, expanded, turn_cost_m, drive, settings.cost, arrivals, prims, heuristic, backing)
 
 
 def _search(

@@ -257,4 +257,7 @@ def test_a_workspace_hands_its_clean_state_buffers_to_the_next_of_its_size_never
     third = SearchWorkspace(blocked, neighbourhood(4), n_headings=4)
     assert third.g is kept and np.isinf(third.g).all() and not third.flags.any()
     assert third.run((0, 0), (39, 39), turns=None, start_g=np.zeros(4), h_kind=H_MANHATTAN).cost == cost
-    assert SearchWorkspace(blocked[:30], neighbourhood(4), n_headings=4).g is not second.g
+    del third
+    gc.collect()
+    assert SearchWorkspace(blocked[:30], neighbourhood(4), n_headings=4).g is not kept  # another size: fresh
+    assert SearchWorkspace(blocked, neighbourhood(4), n_headings=4).g is not kept  # and the kept set went with it

@@ -784,11 +784,14 @@ class SearchWorkspace:
         nh = self.n_headings
         goal_cell = self.cell_index(*goal)
         turn_h = bool(h_turn.any())
-        n_touched = seed()
         expanded, found, collect_f = 0, -1, -1.0
         field: DistanceField | None = None
         heuristic, field_s = _H_NAMES[h_kind], 0.0
+        # Until seed() says what it touched, a failure resets every state: the buffers must be clean for the
+        # next search, here or in the next workspace they are handed to (_StatePool).
+        n_touched = self.touched.shape[0]
         try:
+            n_touched = seed()
             while True:
                 budget = min(_SLICE_EXPANSIONS, limits.max_expansions - expanded)
                 if field_source is not None and field is None:

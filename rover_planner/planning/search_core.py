@@ -31,9 +31,9 @@ Example:
 
 from __future__ import annotations
 
-import threading
 import time
 import weakref
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -592,25 +592,25 @@ class _StatePool:
     query on a map. A fresh set costs writing inf to every state's g and the page faults of new memory, on a
     2048 x 2048 map about as much as a short search; one handed on is clean already (every search resets the
     states it touched, in a `finally`). A workspace takes a set for itself alone and gives it back when it is
-    garbage, so two alive at once never share one. One set is kept, of at most KEEP_BYTES."""
+    garbage, so two alive at once never share one. One set is kept, of at most KEEP_BYTES. Threads (a fleet
+    plans in several) take and give by a deque's pop and append, each one step under the interpreter's lock: no
+    set goes to two workspaces, and the pure core needs no threading of its own."""
 
     KEEP_BYTES = 512 << 20
 
     def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self._kept: _StateBuffers | None = None
+        self._kept: deque[_StateBuffers] = deque(maxlen=1)
 
     def take(self, n_states: int) -> _StateBuffers:
-        with self._lock:
-            kept, self._kept = self._kept, None
-        if kept is not None and kept.n_states == n_states:
-            return kept
-        return _StateBuffers(n_states)
+        try:
+            kept = self._kept.pop()
+        except IndexError:
+            return _StateBuffers(n_states)
+        return kept if kept.n_states == n_states else _StateBuffers(n_states)
 
     def give(self, buffers: _StateBuffers) -> None:
         if buffers.nbytes <= self.KEEP_BYTES:
-            with self._lock:
-                self._kept = buffers
+            self._kept.append(buffers)
 
 
 _POOL = _StatePool()

@@ -168,8 +168,8 @@ def _pass_the_block(v: _Vehicle) -> None:
     for i in range(3):
         _booting(v, i * 100)
     t = 300
-    legs = [[(0.05 + 0.1 * i, 2.5) for i in range(90)], [(9.05, 2.45 - 0.1 * i) for i in range(7)],
-            [(9.05 - 0.1 * i, 1.75) for i in range(90)]]
+    legs = [[(0.55 + 0.1 * i, 2.5) for i in range(90)], [(9.55, 2.45 - 0.1 * i) for i in range(7)],
+            [(9.55 - 0.1 * i, 1.75) for i in range(90)]]  # never within 0.4 m of the map's edge
     for e, n in (q for leg in legs for q in leg):
         _at(v, t, e, n, ve=1.0)
         t += 100
@@ -219,6 +219,28 @@ def test_without_the_radius_only_collision_spells_are_counted(tmp_path):
     assert (j["min_clearance_m"], j["clearance_radius_m"], j["clearance_violations"], j["collision_spells"]) == (
         0.0, None, None, 1)
     assert j["samples_without_fix"] == 3 and j["clearance_events"] == 0
+
+
+def test_the_maps_edge_is_as_near_as_a_blocked_cell(tmp_path):
+    # Planning keeps the rover off the map's edge (beyond it is unknown; the simulator counts leaving the map a
+    # collision): a track along it, 0.2 m in, is a clearance violation like one beside a wall.
+    from rover_planner.mission.schema import load_mission
+    from rover_planner.telemetry.run_log import RunLog
+
+    (tmp_path / "block.yaml").write_text(_MISSION)
+    mission = load_mission(tmp_path / "block.yaml")
+    v = _Vehicle(tmp_path / "edge.mcap", origin_meta=False)
+    log = RunLog(v.rec, mission)
+    log.session("run", ["rover-planner", "run", str(tmp_path / "block.yaml")])
+    log.grid(mission.grid.blocked, now=True)
+    for i in range(3):
+        _booting(v, i * 100)
+    for i in range(30):  # north along the west edge, 0.2 m in, far from the block
+        _at(v, 300 + 100 * i, 0.2, 0.55 + 0.1 * i, vn=1.0)
+    v.rec.close()
+    a = analyse(tmp_path / "edge.mcap")
+    assert abs(a.min_clearance_m - 0.2) < 0.01  # (the track's lat/lon are written by a flat-Earth rule)
+    assert (a.clearance_violations, a.collision_spells) == (1, 0)
 
 
 def test_motion_turns_and_distance(tmp_path):

@@ -888,8 +888,9 @@ class MissionRun:
         n = len(self.route.marks) - 1 if self.route is not None else 0
         to_goal = "-"
         if self.position is not None and self.goals:
-            gx, gy = ((c + 0.5) * self.res for c in self.goals[-1])
-            to_goal = f"{math.hypot(gx - self.position[0], gy - self.position[1]):.1f} m"
+            # The next goal, the one being driven to (the last of a tour may lie beside the start).
+            gx, gy = ((c + 0.5) * self.res for c in self.goals[0])
+            to_goal = f"{math.hypot(gx - self.position[0], gy - self.position[1]):.1f} m ({len(self.goals)} left)"
         return (f"waypoint {min(self.current, n)}/{n}  to goal {to_goal}  replans {self.summary.replans}  "
                 f"collisions {self.summary.collisions}  sim {self.sim_time_s - (self.started_s or 0.0):.1f} s")
 

@@ -582,6 +582,10 @@ class _StateBuffers:
         self.rs = np.empty(capacity, dtype=index)
         self.rn = np.empty(capacity, dtype=index)
 
+    def grow(self) -> None:
+        """Twice the room in the radix heap."""
+        self.rk, self.rs, self.rn = (np.concatenate([a, np.empty_like(a)]) for a in (self.rk, self.rs, self.rn))
+
     @property
     def nbytes(self) -> int:
         return sum(a.nbytes for a in (self.g, self.flags, self.touched, self.rk, self.rs, self.rn))
@@ -662,8 +666,6 @@ class SearchWorkspace:
         n_states = self.blocked.shape[0] * n_headings
         self._states = _POOL.take(n_states)
         weakref.finalize(self, _POOL.give, self._states)
-        self.g, self.flags, self.touched = self._states.g, self._states.flags, self._states.touched
-        self.rk, self.rs, self.rn = self._states.rk, self._states.rs, self._states.rn
         self.heads = np.full(65, -1, dtype=np.int64)
         self.queue = np.zeros(4, dtype=np.int64)
         self.learned = np.zeros(n_states if learn else 0)
@@ -700,9 +702,33 @@ class SearchWorkspace:
                            dist, dead, np.empty(n, dtype=links), np.empty(n, dtype=links))
         return DistanceField(tuple(goal), dist, dead, reached, time.perf_counter() - t0)
 
+    # The per-state arrays live in the workspace's _StateBuffers (handed on by _StatePool), read through these.
+    @property
+    def g(self) -> np.ndarray:
+        return self._states.g
+
+    @property
+    def flags(self) -> np.ndarray:
+        return self._states.flags
+
+    @property
+    def touched(self) -> np.ndarray:
+        return self._states.touched
+
+    @property
+    def rk(self) -> np.ndarray:
+        return self._states.rk
+
+    @property
+    def rs(self) -> np.ndarray:
+        return self._states.rs
+
+    @property
+    def rn(self) -> np.ndarray:
+        return self._states.rn
+
     def _grow(self) -> None:
-        self.rk, self.rs, self.rn = (np.concatenate([a, np.empty_like(a)]) for a in (self.rk, self.rs, self.rn))
-        self._states.rk, self._states.rs, self._states.rn = self.rk, self.rs, self.rn
+        self._states.grow()
 
     def run(
         self,

@@ -158,9 +158,9 @@ class Simulator:
         self._geo_at: tuple[float, GeoPoint] | None = None
         self._scan_at: tuple[float, np.ndarray] | None = None
         self._ranges_at: tuple[float, int, list[int]] | None = None  # (t, max cm, OBSTACLE_DISTANCE's distances)
-        # (mission, inputs, answer) of _stops_at, asked every step of a leg; the mission by identity: an
+        # (mission, inputs, answer) of _stop_after, asked every step of a leg; the mission by identity: an
         # upload stores a new list
-        self._stops: tuple[list[Item], tuple[Any, ...], tuple[bool, float]] | None = None
+        self._stops: tuple[list[Item], tuple[Any, ...], float] | None = None
 
     # --- sending -------------------------------------------------------------------------
 
@@ -377,7 +377,7 @@ class Simulator:
                 self._verified()
             return
         target = self._home_local if item.command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH else self._target(item)
-        leg = Leg(self.leg_origin, target, *self._stops_at(self.current, target))
+        leg = Leg(self.leg_origin, target, self._stop_after(self.current, target))
         if not step(v, leg, self.params, dt, self.speed_override, self.reversed):
             return
         self.leg_origin = target
@@ -404,27 +404,28 @@ class Simulator:
         """Where a (copied) navigation command goes, in metres: from the copy, not from storage."""
         return self._local(item)
 
-    def _stops_at(self, seq: int, target: tuple[float, float]) -> tuple[bool, float]:
-        """Whether to arrive stopped (at the last item, on a hold, or (skid steering) before a turn sharp enough
-        to pivot), and if not how far on along the mission the next stop is (inf: further than braking needs)."""
+    def _stop_after(self, seq: int, target: tuple[float, float]) -> float:
+        """How far past `target` along the mission the rover stops next: 0 where it arrives stopped (the last
+        item, a hold, or (skid steering) a turn sharp enough to pivot), inf where that is further than braking
+        needs."""
         inputs = (seq, target, self.leg_origin, self.params.skid_steering, self.params["WP_PIVOT_ANGLE"])
         if self._stops is None or self._stops[0] is not self.missions.items or self._stops[1] != inputs:
-            self._stops = (self.missions.items, inputs, self._stops_at_now(seq, target))
+            self._stops = (self.missions.items, inputs, self._stop_after_now(seq, target))
         return self._stops[2]
 
-    def _stops_at_now(self, seq: int, target: tuple[float, float]) -> tuple[bool, float]:
+    def _stop_after_now(self, seq: int, target: tuple[float, float]) -> float:
         reach = self.params["WP_SPEED"] ** 2 / self.params["ATC_ACCEL_MAX"] + 1.0  # more than braking takes
         origin, room = self.leg_origin, 0.0
         while True:
             nxt = next((s for s in range(seq + 1, self.missions.count)
                         if self.missions.item(s).command in NAV_COMMANDS), None)
             if self._stops_there(seq, origin, target, nxt):
-                return room == 0.0, room
+                return room
             assert nxt is not None
             after = self._local(self.missions.item(nxt))
             room += math.dist(target, after)
             if room > reach:
-                return False, math.inf
+                return math.inf
             seq, origin, target = nxt, target, after
 
     def _stops_there(self, seq: int, origin: tuple[float, float], target: tuple[float, float],

@@ -56,14 +56,17 @@ def course(v: VehicleState) -> float:
 
 @dataclass(frozen=True)
 class Leg:
-    """A straight leg from `origin` to `target` (metres), whether to stop at the target, and if not how far on
-    along the route the rover must stop next (it is never faster than lets it: ArduPilot's S-curves end every
-    leg at rest, so a short leg before a stop is entered slowly)."""
+    """A straight leg from `origin` to `target` (metres), and how far past the target along the route the
+    rover must stop (0: at the target; inf: further than braking needs). It is never faster than lets it stop
+    there: ArduPilot's S-curves end every leg at rest, so a short leg before a stop is entered slowly."""
 
     origin: tuple[float, float]
     target: tuple[float, float]
-    stop_at_target: bool = True
-    room_after_m: float = math.inf  # driven through: how far past the target the next stop is
+    stop_after_m: float = 0.0
+
+    @property
+    def stop_at_target(self) -> bool:
+        return self.stop_after_m == 0.0
 
 
 def wrap180(angle: float) -> float:
@@ -173,10 +176,10 @@ def _drive(v: VehicleState, leg: Leg, p: Params, dt: float, speed_limit: float |
         # fifth of cruise at 90 degrees or more off), which tightens the turn, but it still overshoots.
         cruise *= max(0.2, math.cos(math.radians(min(abs(error), 90.0))))
     remaining = math.hypot(tx - v.x, ty - v.y)
-    if leg.stop_at_target or leg.room_after_m < math.inf:
+    if leg.stop_after_m < math.inf:
         # Brake so as to arrive (nearly) stopped where it must stop: v^2 = 2 a d, planned at 80% of the limit
         # so the rate-limited speed can follow the curve down instead of lagging it past the stop.
-        to_stop = max(remaining, 0.0) + (0.0 if leg.stop_at_target else leg.room_after_m)
+        to_stop = max(remaining, 0.0) + leg.stop_after_m
         cruise = min(cruise, math.sqrt(2.0 * 0.8 * accel * to_stop) + 0.02)
     if ackermann:
         # The path's curvature is at most 1 / TURN_RADIUS: the heading turns no faster than the step's

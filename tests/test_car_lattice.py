@@ -282,7 +282,7 @@ def test_simulated_car_runs_the_warehouse_twice_backing_out_where_it_cannot_turn
         summary = r.stdout.strip().splitlines()[-1]
         assert summary.startswith("goal reached") and " 0 collisions, 0 clearance violations" in summary, summary
     assert "backs up" not in runs[0].stdout
-    assert re.search(r"plan from \(\d+, \d+\) backs up \(no way forward\): \d+ of \d+ legs", runs[1].stdout)
+    assert re.search(r"plan from \(\d+, \d+\) backs up where it cannot turn round: \d+ of \d+ legs", runs[1].stdout)
     assert stopped < 0.1
     # What reached the vehicle: a DO_SET_REVERSE 1 at item 1, and the rover moving against its heading then.
     reverse_items, backed = [], 0

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 
 from rover_planner.common.errors import InputError, PlanningError
 from rover_planner.common.text_table import text_table
+from rover_planner.mission.reversing import backing_phrase
 from rover_planner.mission.schema import Mission, load_mission
 
 if TYPE_CHECKING:
@@ -83,9 +84,8 @@ def _summary(mission: Mission, plan: Plan, auto: bool) -> str:
     if mission.vehicle.steering == "ackermann" and plan.car_turn_radius_m is None:
         lines.append(f"warning: vehicle.steering is ackermann, but {plan.algorithm} plans pivot turns the vehicle "
                      "cannot make (amended plans for a car)")
-    if any(plan.backing):
-        lines.append(f"backs up where it cannot turn round: {sum(plan.backing)} of {len(plan.backing)} legs "
-                     "(MAV_CMD_DO_SET_REVERSE in its mission)")
+    if backing := backing_phrase(plan.backing):
+        lines.append(f"{backing} (MAV_CMD_DO_SET_REVERSE in its mission)")
     lines.append("   #  cell          lat            lon              eta s")
     lines += [f"{i:4d}  {f'({w.x},{w.y})':12s}  {w.lat:.8f}  {w.lon:.8f}  {w.eta_s:7.1f}"
               + ("  backing up" if w.backing else "") for i, w in enumerate(plan.waypoints)]

@@ -37,6 +37,7 @@ def _route_for_upload(path: str) -> tuple[GeoPoint, list[GeoPoint], str, Mission
     """Home and route from a mission (planned now) or a waypoint file, what it was, the mission, and which legs
     back up (None: none)."""
     from rover_planner.mission.geo import GeoPoint
+    from rover_planner.mission.reversing import backing_phrase
     from rover_planner.mission.waypoint_files import read_waypoint_file
 
     if _is_mission(path):
@@ -46,14 +47,11 @@ def _route_for_upload(path: str) -> tuple[GeoPoint, list[GeoPoint], str, Mission
         prepare_core()
         plan = plan_mission(mission)
         route = [GeoPoint(w.lat, w.lon, 0.0) for w in plan.waypoints[1:]]
-        what = f"planned {plan.algorithm}: {plan.metrics.length_m:.1f} m"
-        if any(plan.backing):
-            what += f", backing up on {sum(plan.backing)} of {len(plan.backing)} legs (MAV_CMD_DO_SET_REVERSE)"
+        what = ", ".join(filter(None, [f"planned {plan.algorithm}: {plan.metrics.length_m:.1f} m",
+                                       backing_phrase(plan.backing)]))
         return home_point(mission), route, what, mission, plan.gears
     wp = read_waypoint_file(path)
-    what = f"read {len(wp.waypoints)} waypoints"
-    if wp.backing is not None and any(wp.backing):
-        what += f", backing up on {sum(wp.backing)} legs (MAV_CMD_DO_SET_REVERSE)"
+    what = ", ".join(filter(None, [f"read {len(wp.waypoints)} waypoints", backing_phrase(wp.backing)]))
     return wp.home, wp.waypoints, what, None, wp.backing
 
 

@@ -108,6 +108,24 @@ def nav_points(items: list[MissionItem], ardupilot: bool = True) -> list[int]:
     return out
 
 
+def backed_into(items: list[MissionItem]) -> set[int]:
+    """The NAV_WAYPOINT items a vehicle driving `items` backs into: those after a MAV_CMD_DO_SET_REVERSE 1 and
+    before the next 0 (param1, as ModeAuto::do_set_reverse reads it).
+
+    Example:
+        >>> home, a, b = GeoPoint(52.0, 4.0, 0.0), GeoPoint(52.0001, 4.0), GeoPoint(52.0, 4.0)
+        >>> backed_into(mission_items(home, [a, b], backing=[False, True], cusp_hold_s=1.0))
+        {4}
+    """
+    out, reverse = set(), False
+    for i, item in enumerate(items):
+        if item.command == mavlink.MAV_CMD_DO_SET_REVERSE:
+            reverse = int(item.param1) == 1
+        elif reverse and item.command == mavlink.MAV_CMD_NAV_WAYPOINT:
+            out.add(i)
+    return out
+
+
 def result_name(result: int) -> str:
     """MAV_MISSION_RESULT name of a MISSION_ACK type, e.g. 'MAV_MISSION_NO_SPACE'."""
     entry = mavlink.enums["MAV_MISSION_RESULT"].get(result)

@@ -37,3 +37,15 @@ def gear_changes(backing: Sequence[bool] | None) -> tuple[dict[int, bool], set[i
     gears = [bool(b) for b in backing]
     commands = {i: g for i, g in enumerate(gears) if i == 0 or g != gears[i - 1]}
     return commands, {i - 1 for i in commands if i > 0}
+
+
+def backing_phrase(backing: Sequence[bool] | None) -> str:
+    """How a route that backs up says so on a terminal (`plan`, `upload`, `run`); '' for one that does not.
+
+    Example:
+        >>> backing_phrase([True, False, False]), backing_phrase([False]), backing_phrase(None)
+        ('backs up where it cannot turn round: 1 of 3 legs', '', '')
+    """
+    if backing is None or not any(backing):
+        return ""
+    return f"backs up where it cannot turn round: {sum(map(bool, backing))} of {len(backing)} legs"

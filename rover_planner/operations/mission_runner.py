@@ -38,12 +38,13 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from rover_planner.common.errors import LinkError, LinkLostError, MissionTransferError, RoverPlannerError, VehicleError
 from rover_planner.mavlink.lockstep import link_clock, recv
-from rover_planner.mavlink.mission_protocol import TIMEOUT_S, MissionClient, mission_items, nav_points
+from rover_planner.mavlink.mission_protocol import TIMEOUT_S, MissionClient, backed_into, mission_items, nav_points
 from rover_planner.mavlink.param_client import read_params
 from rover_planner.mavlink.vehicle_commands import ROVER_MODES, Vehicle, command, set_mode
 from rover_planner.mavlink.vehicle_status import arm_when_ready, status_watch, wait_ready
 from rover_planner.mission.geo import GeoPoint, cells_to_geo, geo_to_enu
 from rover_planner.mission.plan import home_point
+from rover_planner.mission.reversing import backing_phrase
 from rover_planner.mission.schema import Mission
 from rover_planner.planning.clearance import clearance, edge_clearance
 from rover_planner.planning.grid import GridMap, inflate
@@ -245,13 +246,11 @@ class MissionRun:
         # the rest of the run counts on len(marks) - 1 items.)
         points = nav_points(self.items) if self.vehicle.ardupilot else list(range(len(marks)))
         self.route = MissionRoute(cells, marks[points])
-        self.backed_into = {s for s, j in enumerate(points) if plan.backing is not None and j > 0 and
-                            self.items[s].command == mavlink.MAV_CMD_NAV_WAYPOINT and plan.backing[j - 1]}
+        self.backed_into = backed_into(self.items)
         self.current = 1  # the old mission's progress, reported while this one goes up, is not this route's
         self.log.route(cells, cells[marks])
-        if plan.reverses:
-            text = (f"{kind} from {start} backs up (no way forward): {int(plan.backing.sum())} of "
-                    f"{len(plan.backing)} legs, MAV_CMD_DO_SET_REVERSE before each change of gear")
+        if backing := backing_phrase(plan.backing):
+            text = f"{kind} from {start} {backing}, MAV_CMD_DO_SET_REVERSE before each change of gear"
             self._line(text)
             self.log.event("reverse", "info", text)
         self.upload_items(patience_s=0.0 if replan else self.ready_timeout_s)

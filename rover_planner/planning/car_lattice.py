@@ -513,8 +513,7 @@ class CarLattice:
                  cell_cost: np.ndarray | None = None, cusp_cost: float | None = None) -> None:
         self.turn_radius_cells = turn_radius_cells
         self.change_cost = change_cost
-        self.reverses = cusp_cost is not None
-        self.primitives = (reversing_primitives if self.reverses else car_primitives)(turn_radius_cells)
+        self.primitives = (car_primitives if cusp_cost is None else reversing_primitives)(turn_radius_cells)
         self.workspace = LatticeWorkspace(blocked, self.primitives, change_cost, cell_cost, cusp_cost or 0.0)
 
     def start_costs(self, start_heading: float | None) -> np.ndarray:
@@ -579,10 +578,18 @@ def route_marks(primitives: np.ndarray, table: tuple[Primitive, ...]) -> np.ndar
     ends = primitive_ends(primitives, table)
     starts = np.concatenate([[0], ends[:-1]]).astype(np.int64)
     turning = np.array([table[p].turn != 0 for p in primitives.tolist()], dtype=bool)
-    cusp = np.array([table[p].cusp for p in primitives.tolist()], dtype=bool)
     via = np.array([table[p].via for p in primitives.tolist()], dtype=np.int64)
     marks = np.union1d(np.union1d(starts[turning], ends[turning]), starts[via >= 0] + 1 + via[via >= 0])
-    return np.union1d(marks, starts[cusp & (starts > 0)])
+    return np.union1d(marks, cusp_marks(primitives, table))
+
+
+def cusp_marks(primitives: np.ndarray, table: tuple[Primitive, ...]) -> np.ndarray:
+    """Indices into the route's dense cells of its cusps, where the car stops to change gear (a gear chosen
+    at the start, where it stands still, is none)."""
+    ends = primitive_ends(primitives, table)
+    starts = np.concatenate([[0], ends[:-1]]).astype(np.int64)
+    cusp = np.array([table[p].cusp for p in primitives.tolist()], dtype=bool)
+    return starts[cusp & (starts > 0)]
 
 
 def reversed_legs(marks: np.ndarray, primitives: np.ndarray, table: tuple[Primitive, ...]) -> np.ndarray:

@@ -25,6 +25,7 @@ from rover_planner.planning.car_lattice import (
     CarLattice,
     Primitive,
     car_primitives,
+    cusp_marks,
     lattice_metrics,
     primitive_ends,
     reversed_legs,
@@ -60,11 +61,6 @@ class RoutePlan:
     primitives: np.ndarray | None = None  # a car route's moves (car_lattice.py, `car_table`); None: grid cells
     heuristic: str = ""
     backing: np.ndarray | None = None  # a car route's legs (waypoint i to i + 1): driven backing up; None: no car
-
-    @property
-    def reverses(self) -> bool:
-        """Whether the vehicle backs up anywhere on the route."""
-        return self.backing is not None and bool(self.backing.any())
 
     @property
     def marks(self) -> np.ndarray:
@@ -342,14 +338,14 @@ def _drivable(route: np.ndarray, prims: np.ndarray | None, table: tuple[Primitiv
     straight legs between them follow the arcs. Goals are waypoints even when the route runs straight
     through them (a car route's where a primitive ends on them: its arcs may cross a goal on the way), and so
     are a car route's cusps."""
-    cusps: list[int] = []
+    cusps = np.zeros(0, dtype=np.int64)
     if prims is None:
         corners, ends = turning_point_indices(route), range(len(route))
     else:
         corners = np.union1d([0, len(route) - 1], route_marks(prims, table))
         ends = np.concatenate([[0], primitive_ends(prims, table)]).tolist()
         # Where the gear changes stays a waypoint whatever the mending does: a leg is driven in one gear.
-        cusps = [ends[i] for i, p in enumerate(prims.tolist()) if table[p].cusp and i > 0]
+        cusps = cusp_marks(prims, table)
     cells = route.tolist()
     goal_at, i = [], 0
     for n in ends:

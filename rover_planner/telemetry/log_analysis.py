@@ -480,9 +480,9 @@ def _clearance(a: LogAnalysis, tr: Track, radius: float | None) -> None:
     """Least clearance and the spells too close to, or inside, a blocked cell of the last /map or its edge."""
     assert a.grid is not None
     points = np.column_stack([tr.east, tr.north])
-    d = np.minimum(clearances(a.grid[0], a.grid[1], points), edge_clearance(points, a.grid[0].shape, a.grid[1]))
-    if not np.isfinite(d).any():  # nothing blocked
+    if not len(points):
         return
+    d = np.minimum(clearances(a.grid[0], a.grid[1], points), edge_clearance(points, a.grid[0].shape, a.grid[1]))
     a.min_clearance_m = float(d.min())
     a.collision_spells = spells(d == 0.0)
     if radius is not None:

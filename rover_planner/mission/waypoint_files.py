@@ -334,9 +334,7 @@ def _parse_wpl_row(source: str, lineno: int, text: str, seq: int) -> tuple[int, 
     home_placeholder = seq == 0 and command == 0
     frame = integer("COORD_FRAME")
     if command == MAV_CMD_DO_SET_REVERSE and seq > 0:
-        if frame not in _DO_FRAMES:
-            raise WaypointFileError(source, f"{where} COORD_FRAME", frame,
-                                    f"a do-command must use frame {MAV_FRAME_MISSION} (MAV_FRAME_MISSION)")
+        _check_do_frame(source, f"{where} COORD_FRAME", frame)
         return command, number("PARAM1"), GeoPoint(0.0, 0.0, 0.0)
     if command != MAV_CMD_NAV_WAYPOINT and not home_placeholder:
         raise WaypointFileError(
@@ -525,10 +523,7 @@ def _parse_plan_item(source: str, where: str, value: object) -> GeoPoint | None:
         )
     command = _integer(source, f"{where}.command", item.get("command"))
     if command == MAV_CMD_DO_SET_REVERSE:
-        frame = _integer(source, f"{where}.frame", item.get("frame"))
-        if frame not in _DO_FRAMES:
-            raise WaypointFileError(source, f"{where}.frame", frame,
-                                    f"a do-command must use frame {MAV_FRAME_MISSION} (MAV_FRAME_MISSION)")
+        _check_do_frame(source, f"{where}.frame", _integer(source, f"{where}.frame", item.get("frame")))
         if not (isinstance(item.get("params"), list) and len(item["params"]) == 7):
             raise WaypointFileError(source, f"{where}.params", _short(item.get("params")), "must be 7 values")
         return None
@@ -615,6 +610,12 @@ def _check_point(source: str, names: tuple[str, str, str], coords: tuple[float, 
         raise WaypointFileError(source, lon_name, lon, "longitude must be between -180 and 180 degrees")
     if not math.isfinite(alt):
         raise WaypointFileError(source, alt_name, alt, "altitude must be a finite number of metres")
+
+
+def _check_do_frame(source: str, where: str, frame: int) -> None:
+    if frame not in _DO_FRAMES:
+        raise WaypointFileError(source, where, frame,
+                                f"a do-command must use frame {MAV_FRAME_MISSION} (MAV_FRAME_MISSION)")
 
 
 def _check_mission(source: str, mission: WaypointMission) -> None:

@@ -303,8 +303,9 @@ class _Fleet:
             swapped = list(order)
             swapped[a], swapped[b] = swapped[b], swapped[a]
             got, failed = self._in_order(swapped, start_hold_s, best, a)
-            if failed is None and sum(r.travel_s for r in got.values()) < best_s - EPS:
-                best, best_s, order = got, sum(r.travel_s for r in got.values()), swapped
+            got_s = sum(r.travel_s for r in got.values())
+            if failed is None and got_s < best_s - EPS:
+                best, best_s, order = got, got_s, swapped
         return [best[i] for i in range(n)], order
 
     def _in_order(self, order: list[int], start_hold_s: float, kept: dict[int, TimedRoute] | None = None,
